@@ -1,7 +1,8 @@
 """Benchmark of the Dask back-end (building_sway.parallel); prints one JSON object.
 
 Case: the paper's (Section 5, zeta_f = 0.01), 20,000 Monte Carlo samples, t in [0, 60] s, the
-default step dt = 1/28 s, statistics at every step, chunks of 8 seed blocks (512 samples).
+default step dt = 1/28 s, statistics at every step, the library's automatic chunk size for 2
+workers (``parallel.auto_blocks_per_chunk``: 40 seed blocks = 2560 samples, 8 chunks).
 Side by side in one run, interleaved round by round (so a change of the machine's load hits
 all of them alike), medians (and minima, less sensitive to other processes) over the
 rounds:
@@ -14,17 +15,23 @@ rounds:
   (atomic write + fsync + manifest update per chunk; the client's time per stored chunk is
   ``store_client_time_per_chunk_ms``),
 * ``engine_1_thread`` / ``engine_2_threads``: ``run_montecarlo``'s own thread pool (no
-  chunk layer), for reference.
+  chunk layer), for reference,
+* ``dask_2_workers_small_chunks``: the Dask run with chunks of 8 blocks (40 chunks), which
+  shows what each chunk costs.
 
 All modes must give bit-identical statistics (checked). Dask's overhead per chunk is reported
 twice: from the run itself, ``(wall x workers - sum of in-worker compute times) / chunks``
 (idle worker time per chunk: scheduling, transfer of the chunk's statistics, the client's
-merge), and as the round trip of an empty task. A compute-only two-thread probe
+merge), and as the round trip of an empty task; the client's CPU time per chunk is the
+difference of its CPU time between the small-chunk and the default run, per extra chunk.
+The CPU the idle cluster's processes (client with scheduler, workers, nannies) use per
+second of wall time is measured with the library's quiet settings
+(``parallel.LOCAL_CLUSTER_CONFIG``) and with Dask's defaults. A compute-only two-thread probe
 (``montecarlo_bench.two_core_scaling``, ~2 on two free cores) runs before and after: on a
 machine whose second core is shared the speed-ups are bounded by it.
 
 Usage: ``OPENBLAS_NUM_THREADS=1 python bench/dask_scaling.py [--samples 20000] [--repeats 5]
-[--blocks-per-chunk 8]``.
+[--blocks-per-chunk N]``.
 """
 
 from __future__ import annotations
@@ -58,6 +65,43 @@ def timed_run_chunk(params, blocks, **kwargs):
 
 def empty_task(i):
     return i
+
+
+def idle_cluster_cpu(config=None, seconds: float = 4.0) -> dict:
+    """CPU seconds per wall second of an idle local 2-worker cluster, by process kind.
+
+    ``config``: Dask settings for the cluster's creation (``{}``: Dask's defaults), else
+    the library's ``LOCAL_CLUSTER_CONFIG``."""
+    import dask
+    import psutil
+
+    from building_sway import parallel
+
+    saved = parallel.LOCAL_CLUSTER_CONFIG
+    if config is not None:  # a plain LocalCluster with these settings
+        parallel.LOCAL_CLUSTER_CONFIG = config
+    try:
+        with dask.config.set(dask.config.config):  # leaves the global settings unchanged
+            backend = parallel.DaskBackend.local(2)
+    finally:
+        parallel.LOCAL_CLUSTER_CONFIG = saved
+    try:
+        workers = [psutil.Process(p) for p in backend.worker_pids().values()]
+        nannies = [w.parent() for w in workers]
+        time.sleep(1.0)
+
+        def cpu(procs):
+            return sum(sum(p.cpu_times()[:2]) for p in procs)
+
+        c0, w0, n0 = time.process_time(), cpu(workers), cpu(nannies)
+        time.sleep(seconds)
+        c1, w1, n1 = time.process_time(), cpu(workers), cpu(nannies)
+    finally:
+        backend.close()
+    out = {"client_and_scheduler": (c1 - c0) / seconds, "workers": (w1 - w0) / seconds,
+           "nannies": (n1 - n0) / seconds}
+    out["total_cores"] = sum(out.values())
+    return out
 
 
 def one_run(backend, params, settings, n_samples, seed, bpc, store_dir=None):
@@ -106,22 +150,29 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=20_000)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--blocks-per-chunk", type=int, default=8)
+    ap.add_argument("--blocks-per-chunk", type=int, default=None,
+                    help="default: parallel.auto_blocks_per_chunk for 2 workers")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
 
     import numpy as np
 
     from building_sway import montecarlo as mc
-    from building_sway.parallel import DaskBackend, InProcessBackend
+    from building_sway.parallel import DaskBackend, InProcessBackend, auto_blocks_per_chunk
     from building_sway.params import Parameters
     from montecarlo_bench import two_core_scaling
 
     params = Parameters().replace(filter_damping_ratio=0.01)
     settings = mc.MonteCarloSettings()
     n, seed, bpc = args.samples, args.seed, args.blocks_per_chunk
+    n_blocks = -(-n // settings.block_size)
+    if bpc is None:
+        bpc = auto_blocks_per_chunk(n_blocks, 2)
+    small = min(8, bpc)
     mc.run_montecarlo(params, n_samples=256, seed=0, progress=False)  # load kernels here
     probe_before = two_core_scaling()
+    idle_quiet = idle_cluster_cpu()
+    idle_default = idle_cluster_cpu({})
 
     t0 = time.perf_counter()
     dask = DaskBackend.local(2)
@@ -141,7 +192,9 @@ def main(argv=None) -> dict:
     inproc1, inproc2 = InProcessBackend(1), InProcessBackend(2)
     walls: dict[str, list[float]] = {k: [] for k in (
         "inprocess_1_thread", "inprocess_2_threads", "dask_2_workers",
-        "dask_2_workers_with_store", "engine_1_thread", "engine_2_threads")}
+        "dask_2_workers_with_store", "engine_1_thread", "engine_2_threads",
+        "dask_2_workers_small_chunks")}
+    client_cpu: dict[str, list[float]] = {"dask_2_workers": [], "dask_2_workers_small_chunks": []}
     overhead_ms: list[float] = []
     save_ms: list[float] = []
     compute_s: list[float] = []
@@ -151,13 +204,17 @@ def main(argv=None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(args.repeats):
             load.append(os.getloadavg()[0])
-            for name, backend, store in (("inprocess_1_thread", inproc1, None),
-                                         ("inprocess_2_threads", inproc2, None),
-                                         ("dask_2_workers", dask, None),
-                                         ("dask_2_workers_with_store", dask,
-                                          Path(tmp) / f"r{rep}")):
+            for name, backend, store, per in (
+                    ("inprocess_1_thread", inproc1, None, bpc),
+                    ("inprocess_2_threads", inproc2, None, bpc),
+                    ("dask_2_workers", dask, None, bpc),
+                    ("dask_2_workers_with_store", dask, Path(tmp) / f"r{rep}", bpc),
+                    ("dask_2_workers_small_chunks", dask, None, small)):
+                c0 = time.process_time()
                 wall, comp, n_chunks, stats, saving = one_run(backend, params, settings, n,
-                                                              seed, bpc, store)
+                                                              seed, per, store)
+                if name in client_cpu:
+                    client_cpu[name].append(time.process_time() - c0)
                 walls[name].append(wall)
                 if name == "dask_2_workers":
                     overhead_ms.append(1e3 * (2 * wall - comp) / n_chunks)
@@ -183,7 +240,8 @@ def main(argv=None) -> dict:
     report = {
         "case": "paper, zeta_f = 0.01, t in [0, 60] s, dt = 1/28 s, statistics every step",
         "n_samples": n, "seed": seed, "blocks_per_chunk": bpc,
-        "samples_per_chunk": bpc * settings.block_size, "n_chunks": -(-n // (bpc * 64)),
+        "samples_per_chunk": bpc * settings.block_size, "n_chunks": -(-n_blocks // bpc),
+        "small_chunks_blocks_per_chunk": small, "small_chunks_n_chunks": -(-n_blocks // small),
         "repeats": args.repeats,
         "median_wall_s": med,
         "min_wall_s": best,
@@ -197,6 +255,14 @@ def main(argv=None) -> dict:
         / best["dask_2_workers"],
         "best_of_rounds_dask_speedup_vs_2_threads": best["inprocess_2_threads"]
         / best["dask_2_workers"],
+        "small_chunks_speedup_vs_inprocess_2_threads": med["inprocess_2_threads"]
+        / med["dask_2_workers_small_chunks"],
+        "client_cpu_s_median": {k: statistics.median(v) for k, v in client_cpu.items()},
+        "client_cpu_ms_per_chunk": 1e3 * (statistics.median(client_cpu[
+            "dask_2_workers_small_chunks"]) - statistics.median(client_cpu["dask_2_workers"]))
+        / max(1, -(-n_blocks // small) - -(-n_blocks // bpc)),
+        "idle_cluster_cpu_cores_library_settings": idle_quiet,
+        "idle_cluster_cpu_cores_dask_defaults": idle_default,
         "store_client_time_per_chunk_ms": statistics.median(save_ms),
         "dask_overhead_per_chunk_ms_in_run": statistics.median(overhead_ms),
         "dask_empty_task_round_trip_ms": empty_ms,

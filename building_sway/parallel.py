@@ -47,13 +47,26 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 from .errors import ParameterError
 from .params import range_error
 
-__all__ = ["DEFAULT_CONNECT_TIMEOUT", "DEFAULT_BLOCKS_PER_CHUNK", "Backend", "InProcessBackend",
-           "DaskBackend", "make_backend", "Progress", "ChunkedRun", "run_chunked",
-           "chunk_ranges", "EnsembleRun", "montecarlo_identity", "montecarlo_ensemble",
-           "cosim_ensemble"]
+__all__ = ["DEFAULT_CONNECT_TIMEOUT", "DEFAULT_BLOCKS_PER_CHUNK", "LOCAL_CLUSTER_CONFIG",
+           "Backend", "InProcessBackend", "DaskBackend", "make_backend", "Progress",
+           "ChunkedRun", "run_chunked", "auto_blocks_per_chunk", "chunk_ranges", "EnsembleRun",
+           "montecarlo_identity", "montecarlo_ensemble", "cosim_ensemble"]
 
 DEFAULT_CONNECT_TIMEOUT = 5.0  # s, to reach an existing Dask scheduler
-DEFAULT_BLOCKS_PER_CHUNK = 8  # Monte Carlo: 8 blocks of 64 = 512 samples per chunk
+DEFAULT_BLOCKS_PER_CHUNK = None  # Monte Carlo: automatic (auto_blocks_per_chunk)
+MIN_BLOCKS_PER_CHUNK, MAX_BLOCKS_PER_CHUNK = 8, 64  # 512 .. 4096 samples per chunk
+CHUNKS_PER_WORKER = 4  # automatic chunking: at least this many chunks per worker (balance)
+
+# Dask settings of the local clusters this module starts (measured in BENCHMARKS.md: an idle
+# 2-worker cluster then costs 0.07 instead of 0.19 cores, which the chunks get instead).
+# The statistical profiler (a 10 ms stack sampler in every worker) feeds only the dashboard,
+# which these clusters do not start; the other monitors keep running, less often.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "200ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
 
 
 # --- back-ends ------------------------------------------------------------------------------
@@ -160,21 +173,29 @@ class DaskBackend(Backend):
               **cluster_kwargs) -> "DaskBackend":
         """A ``distributed.LocalCluster`` of ``n_workers`` processes (closed by :meth:`close`).
 
-        Workers get one BLAS thread each (the Nanny's default environment), no dashboard.
+        Workers get one BLAS thread each (the Nanny's default environment), no dashboard,
+        and the quieter monitoring of :data:`LOCAL_CLUSTER_CONFIG` (the Nannies hand the
+        configuration to their workers).
         """
         n_workers = _positive_int("workers", n_workers)
         threads_per_worker = _positive_int("threads_per_worker", threads_per_worker)
+        import dask
         from distributed import Client, LocalCluster
 
         cluster_kwargs.setdefault("dashboard_address", None)
         cluster_kwargs.setdefault("silence_logs", 40)  # errors only
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                               processes=True, **cluster_kwargs)
-        try:
-            client = Client(cluster, set_as_default=False)
-        except BaseException:
-            cluster.close()
-            raise
+        with dask.config.set(LOCAL_CLUSTER_CONFIG):  # the scheduler's and client's settings
+            # The Nannies get the whole configuration for their workers, also for those they
+            # restart (a worker applies it with dask.config.set, which replaces the top-level
+            # sections it names, so a partial one would drop Dask's other settings).
+            cluster_kwargs.setdefault("config", dask.config.merge(dask.config.config))
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
+                                   processes=True, **cluster_kwargs)
+            try:
+                client = Client(cluster, set_as_default=False)
+            except BaseException:
+                cluster.close()
+                raise
         return cls(client, cluster=cluster,
                    description=f"local Dask cluster, {n_workers} worker processes x "
                                f"{threads_per_worker} thread")
@@ -526,6 +547,17 @@ def run_chunked(fn: Callable, chunk_args: Sequence[tuple], consume: Callable[[in
                       time.perf_counter() - t0)
 
 
+def auto_blocks_per_chunk(n_blocks: int, n_workers: int) -> int:
+    """Seed blocks per Monte Carlo chunk when the caller does not choose: at least
+    ``CHUNKS_PER_WORKER`` chunks per worker (so the last chunks balance), otherwise chunks
+    as large as possible within ``[MIN_BLOCKS_PER_CHUNK, MAX_BLOCKS_PER_CHUNK]`` blocks:
+    every chunk costs a Dask client about 7 ms of CPU (BENCHMARKS.md), which on a machine
+    whose cores all compute is taken from the chunks, and a stored chunk is what an
+    interrupted run loses at most (4096 samples of the paper's case: 0.6 s on one core)."""
+    per = -(-int(n_blocks) // (CHUNKS_PER_WORKER * max(1, int(n_workers))))
+    return max(MIN_BLOCKS_PER_CHUNK, min(MAX_BLOCKS_PER_CHUNK, per))
+
+
 def chunk_ranges(n_items: int, per_chunk: int) -> list[tuple[int, int]]:
     """``[start, stop)`` ranges of ``per_chunk`` consecutive items covering ``range(n_items)``."""
     per_chunk = _positive_int("chunk size", per_chunk)
@@ -559,7 +591,8 @@ def montecarlo_identity(params, *, n_samples: int, seed: int, settings) -> dict:
 
 def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, settings=None,
                         backend: Backend | None = None, results: str | Path | None = None,
-                        resume: bool = False, blocks_per_chunk: int = DEFAULT_BLOCKS_PER_CHUNK,
+                        resume: bool = False,
+                        blocks_per_chunk: int | None = DEFAULT_BLOCKS_PER_CHUNK,
                         recompute_corrupt: bool = False, progress=None) -> EnsembleRun:
     """Monte Carlo statistics of Eqs. (3.4)-(3.6) on a back-end, optionally resumable.
 
@@ -580,8 +613,10 @@ def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, se
         Continue the run in ``results``: refuse it if its parameters, seed, samples,
         settings or code version differ (naming them); compute only the missing chunks
         (the stored chunk plan is used).
-    blocks_per_chunk : int
-        Seed blocks per chunk of a new run (results do not depend on it).
+    blocks_per_chunk : int, optional
+        Seed blocks (of ``settings.block_size`` samples) per chunk of a new run; default
+        :func:`auto_blocks_per_chunk` for the back-end's workers. Results do not depend on
+        it.
     recompute_corrupt : bool
         On resume, recompute chunks whose file fails its checksum instead of refusing.
     progress : see :func:`run_chunked`.
@@ -594,6 +629,9 @@ def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, se
     settings = mc.MonteCarloSettings() if settings is None else settings
     n_samples, seed = mc._validate_run(n_samples, seed)
     n_blocks = -(-n_samples // settings.block_size)
+    if blocks_per_chunk is None:
+        blocks_per_chunk = auto_blocks_per_chunk(
+            n_blocks, 1 if backend is None else backend.n_workers)
     chunks = chunk_ranges(n_blocks, blocks_per_chunk)
     store = None
     if results is not None:

@@ -143,13 +143,15 @@ def _cmd_montecarlo(args) -> int:
     n_samples = _int("samples", args.samples, 1)
     seed = _int("seed", args.seed, 0)
     settings = _settings(args)
+    per = None if args.blocks_per_chunk is None else _int("blocks-per-chunk",
+                                                         args.blocks_per_chunk, 1)
     results, resume = results_from_args(args)
     try:
         with backend_from_args(args) as backend:
             out = montecarlo_ensemble(params, n_samples=n_samples, seed=seed,
                                       settings=settings, backend=backend, results=results,
                                       resume=resume, recompute_corrupt=args.recompute_corrupt,
-                                      progress=args.progress)
+                                      blocks_per_chunk=per, progress=args.progress)
     except KeyboardInterrupt:
         _resume_hint(results)
         raise
@@ -258,6 +260,9 @@ def add_commands(subparsers, parser_class=None) -> None:
     p.add_argument("--output", required=True, metavar="FILE.csv", help="time, then mean_, var_, "
                    "se_mean_, se_var_ of every state")
     p.add_argument("--plot", metavar="FILE.png", help="also plot means and variances")
+    p.add_argument("--blocks-per-chunk", metavar="N", help="seed blocks (64 samples each) "
+                   "per chunk; default automatic: 8 to 64, at least 4 chunks per "
+                   "worker. Results do not depend on it")
     add_backend_options(p)
     p.set_defaults(func=_cmd_montecarlo)
 

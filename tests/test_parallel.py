@@ -156,7 +156,7 @@ def test_killed_client_resumes_identically(tmp_path, cli_main, capsys):
     """SIGKILL the client process (the ``montecarlo`` command) mid-run, then resume."""
     folder, csv = tmp_path / "run", tmp_path / "mc.csv"
     args = ["montecarlo", "--samples", "12800", "--seed", "3", "--dt-output", "0.25",
-            "--progress", "off", "--output", str(csv)]
+            "--blocks-per-chunk", "8", "--progress", "off", "--output", str(csv)]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get(
         "PYTHONPATH", "")]), OPENBLAS_NUM_THREADS="1")
     proc = subprocess.Popen([sys.executable, "-m", "building_sway.cli", *args, "--threads", "1",
@@ -284,6 +284,38 @@ def test_backend_choice_and_chunk_errors():
         _ensemble(resume=True)
 
 
+def test_automatic_chunk_size():
+    auto = parallel.auto_blocks_per_chunk
+    assert auto(313, 2) == 40  # 20,000 samples on 2 workers: 8 chunks (benchmark case)
+    assert auto(313, 1) == 64 and auto(15625, 2) == 64  # at most 4096 samples per chunk
+    assert auto(63, 2) == 8 and auto(1, 8) == 8  # at least 512 samples per chunk
+    for n_blocks in (100, 313, 1000):
+        for workers in (1, 2, 3, 8):
+            per = auto(n_blocks, workers)
+            n_chunks = len(parallel.chunk_ranges(n_blocks, per))
+            assert 8 <= per <= 64
+            assert n_chunks >= 4 * workers or per == 8, (n_blocks, workers, per)
+
+
+def test_default_chunking_on_dask_is_identical(dask_backend, reference):
+    out = _ensemble(backend=dask_backend, blocks_per_chunk=None)
+    assert out.run.n_chunks == 8  # 128 blocks, >= 4 chunks per worker: 16 blocks per chunk
+    _assert_identical(out.statistics, reference)
+
+
+def test_local_cluster_workers_get_the_quiet_settings(dask_backend):
+    import dask
+
+    def settings():
+        return {k: dask.config.get(k) for k in parallel.LOCAL_CLUSTER_CONFIG}
+
+    got = dask_backend.client.run(settings)
+    assert len(got) == 2
+    for worker, values in got.items():
+        assert values == parallel.LOCAL_CLUSTER_CONFIG, worker
+    assert dask.config.get("distributed.worker.profile.enabled") is True  # client untouched
+
+
 def test_a_failing_chunk_raises_in_the_client(dask_backend):
     with pytest.raises(ParameterError, match="dt"):  # raised in the worker, re-raised here
         parallel.montecarlo_ensemble(P0, n_samples=64, settings=mc.MonteCarloSettings(dt=0.1),
@@ -333,6 +365,7 @@ def test_montecarlo_command_on_a_scheduler(dask_backend, reference, tmp_path, cl
     (["--t-end", "abc"], "t_end = 'abc' s is invalid (not a number)"),
     (["--scheduler", "nohost"], "scheduler = 'nohost' is invalid (malformed)"),
     (["--workers", "0"], "workers = 0 is invalid"),
+    (["--blocks-per-chunk", "0"], "blocks-per-chunk = 0 is invalid"),
     (["--recompute-corrupt"], "--recompute-corrupt needs --resume DIR"),
     (["--set", "V=fast"], "travel_speed = 'fast' is not a number"),
 ])
