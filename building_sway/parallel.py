@@ -553,7 +553,7 @@ def auto_blocks_per_chunk(n_blocks: int, n_workers: int) -> int:
     as large as possible within ``[MIN_BLOCKS_PER_CHUNK, MAX_BLOCKS_PER_CHUNK]`` blocks:
     every chunk costs a Dask client about 7 ms of CPU (BENCHMARKS.md), which on a machine
     whose cores all compute is taken from the chunks, and a stored chunk is what an
-    interrupted run loses at most (4096 samples of the paper's case: 0.6 s on one core)."""
+    interrupted run loses at most (4096 samples of the paper's case: about 0.5 s on one core)."""
     per = -(-int(n_blocks) // (CHUNKS_PER_WORKER * max(1, int(n_workers))))
     return max(MIN_BLOCKS_PER_CHUNK, min(MAX_BLOCKS_PER_CHUNK, per))
 
