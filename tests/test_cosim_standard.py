@@ -142,6 +142,20 @@ def test_error_control_rejects_and_meets_the_fixed_step_accuracy(harmonic_ssp):
     assert ec.n_steps < fixed.n_steps
 
 
+def test_error_control_learns_how_the_error_grows_with_the_step(harmonic_ssp):
+    """The coupling error of this system grows faster with the step than the assumed
+    H^2 (order 1): the controller measures err(2H) / err(H) at its first rejection and
+    then stops retrying the too-large step (with the assumed growth alone it did so at a
+    third of the steps: 264 rejections for 764 accepted steps, tol 1e-7)."""
+    with load_system(harmonic_ssp) as system:
+        ec = run_cosim(system, MasterConfig(step=0.04, t_end=20.0, error_control=1e-7,
+                                            record=("car.q1",)))
+    assert ec.success, ec.message
+    sizes = np.unique(np.round(ec.accepted_steps[:, 1], 9))
+    assert len(sizes) >= 2, sizes  # the step does change over the run
+    assert 0 < ec.n_rejected <= 0.05 * ec.n_steps, (ec.n_rejected, ec.n_steps)
+
+
 # --- command line -----------------------------------------------------------------------------
 
 def _run(argv):

@@ -24,8 +24,12 @@ as a direct product).
   of H and two of H/2 are taken; the local error estimate is
   err = max_i |y_i(two halves) - y_i(one step)| / (tol + rtol |y_i|) over every output the
   master reads (connected and recorded). err <= 1 accepts the two half steps, otherwise the
-  FMUs are restored and H is halved. After an accepted step with err <= 2**-(order + 1),
-  H is doubled (when t is a multiple of 2H); H never exceeds ``step``, and steps never
+  FMUs are restored and H is halved. After an accepted step, H is doubled (when t is a
+  multiple of 2H) if the error predicted for 2H, err * g(H), is at most 1; g(H) =
+  2**(order + 1) for a local error ~ H**(order + 1) until a rejection of 2H followed by an
+  accepted H from the same point measures it (g = err(2H) / err(H), at least 2), so that a
+  system whose true order is higher does not retry a too-large step over and over; H never
+  exceeds ``step``, and steps never
   cross the output grid (multiples of ``step``), where results are recorded. A discard
   counts as a rejection. ``tol`` bounds the *local* error of each accepted step, as in ODE
   solvers; how local errors add up to the global error depends on the system: they are
@@ -110,8 +114,9 @@ class MasterConfig:
     error_rtol : float
         Relative part of the tolerance (default 0).
     error_order : int
-        Assumed order p of the local error (H^(p+1)) for increasing the step (default 1,
-        the order of zero-order-hold coupling).
+        Assumed order p of the local error (H^(p+1)) for increasing the step until the
+        growth of the error with the step is measured (default 1, the order of
+        zero-order-hold coupling).
     max_halvings : int
         Smallest step = step / 2**max_halvings (default 10).
     rollback : bool or None

@@ -153,11 +153,13 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
         coupler.gauss_seidel_stepper()
     n_comp = len(coupler.slaves)
     tol, rtol = cfg.error_control, cfg.error_rtol
-    grow_below = 2.0 ** -(cfg.error_order + 1)
+    assumed = 2.0 ** (cfg.error_order + 1)  # err(2H) / err(H) for a local error ~ H^(p+1)
+    growth: dict[int, float] = {}  # err(2m) / err(m) measured from the same point, by m
     y = coupler.Y
     lim2 = squared_limit(cfg.output_limit)
     bar = progress_bar(cfg.progress, cfg.n_steps)
     n, m, grow = 0, big, False
+    rejected = None  # (tick, step in ticks, err) of the last rejection
     history = stats["history"]
     try:
         while n < total:
@@ -194,17 +196,22 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                 if err <= 1.0:
                     if not (y @ y <= lim2):
                         check_divergence(coupler, t1, cfg.output_limit)
+                    if rejected is not None and rejected[:2] == (n, 2 * m) and err > 0.0:
+                        # 2m was just rejected from this very point: the measured growth
+                        # of the error replaces the assumed one for this step size
+                        growth[m] = max(2.0, rejected[2] / err)
                     n += m
                     stats["n_steps"] += 1
                     history.append((t, t1 - t))
                     stats["min_step"] = min(stats["min_step"], t1 - t)
-                    grow = err <= grow_below
+                    grow = err * growth.get(m, assumed) <= 1.0
                     if n % every == 0 or n == total:
                         recorder.record(t0 + n * tick, y)
                     if bar is not None and n % big == 0:
                         bar.update(1)
                 else:
                     stats["n_rejected"] += 1
+                    rejected = (n, m, err)
                     if fail is not None:
                         coupler.warnings.append(f"{fail[0].name}: fmi2Discard at t = "
                                                 f"{t:.9g} s; step halved")
