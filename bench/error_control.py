@@ -1,0 +1,204 @@
+"""Step-doubling error control against fixed steps (issue #5); prints one JSON object.
+
+Case: the harmonic standard system (BuildingSway -> CableCar, N = 1, the paper's
+parameters), t in [0, 60] s, Jacobi; accuracy = max |q1 - q1_ref| on the 0.08 s output grid,
+q1_ref from the in-process deterministic solver (DOP853, rtol 1e-10). Work = FMU steps
+(``fmi2DoStep`` calls of both FMUs, every trial and rejected step included).
+
+1. ``fixed``: steps 0.04 ... 0.005 s; the error is fitted as C h^p (p from the two finest
+   steps) to give the fixed step, and its FMU steps, for any accuracy.
+2. ``error_control``: step doubling (``MasterConfig.error_control = tol``, largest step
+   0.08 s) for several tolerances, each with the FMU steps the fixed step of the same
+   accuracy needs (from the fit) and the ratio.
+3. ``oracle``: the best any step-size controller could do here. The run is cut into 12
+   windows of 5 s; in turn, one window is run at 0.04 s and the rest at 0.01 s (a prescribed
+   step schedule: the bench replaces the master's fixed-step loop by one that follows the
+   schedule). To first order the error signal is a sum of window contributions
+   ``D_k(t) (h_k / 0.01)^p`` (the superposition residual is reported); the step sizes
+   ``h_k ~ max|D_k|^(-1/(p+1))`` minimise the number of steps for a given error (Lagrange),
+   scaled until the predicted signed error meets the target. Its macro steps, over those of
+   the uniform step of the same error, bound what knowing where the error matters can save.
+4. ``bound``: step doubling takes, for every accepted step H, one step of H and two of H/2
+   per FMU and keeps the halves: at least 1.5 times the FMU steps of the fixed step H/2,
+   before any rejection. So it can need fewer FMU steps than the fixed step of the same
+   accuracy only where the oracle ratio is below 1 / 1.5.
+5. ``linear_pair``: for contrast, a case where it does win (the test
+   ``test_error_control_reaches_tolerance_with_fewer_steps``: a fast transient, then slow
+   decay; the fixed step's error from the closed-form recursion).
+
+Usage: ``python bench/error_control.py``
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+import json  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+T_END, GRID = 60.0, 0.08  # s; output grid (every step size used divides it)
+WINDOW, FINE, COARSE = 5.0, 0.01, 0.04  # s
+
+
+def scheduled_loop(schedule):
+    """A replacement for the master's fixed-step loop taking the step ``schedule(t)`` [s]
+    (a divisor of GRID) on each output interval [t, t + GRID]."""
+
+    def run(coupler, recorder, cfg, stats):
+        step = coupler.jacobi_stepper()
+        n_out = round((cfg.t_end - cfg.t_start) / GRID)
+        for i in range(n_out):
+            a = cfg.t_start + i * GRID
+            k = round(GRID / schedule(a))
+            for j in range(k):
+                t = a + j * GRID / k
+                if step(t, GRID / k) is not None:
+                    raise RuntimeError(f"an FMU failed at t = {t} s")
+            stats["n_steps"] += k
+            stats["n_fmu_steps"] += k * len(coupler.slaves)
+            recorder.record(a + GRID, coupler.Y)
+        return cfg.t_end
+
+    return run
+
+
+def main() -> dict:
+    from building_sway.cosim import master as master_mod
+    from building_sway.cosim.linear_pair import LinearPair, write_pair_system
+    from building_sway.cosim.master import MasterConfig, run_cosim
+    from building_sway.cosim.probe_fmus import build_linear_lag_fmu
+    from building_sway.cosim.standard import write_standard_system
+    from building_sway.cosim.system import load_system
+    from building_sway.deterministic import solve_deterministic
+    from building_sway.fmu import build_fmus
+    from building_sway.params import Parameters
+
+    report: dict = {"case": "harmonic standard system, paper's parameters, 0-60 s, Jacobi; "
+                            "error = max |q1 - q1_ref| [m] on the 0.08 s grid; work = FMU steps"}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        ssp = write_standard_system(tmp / "standard.ssp", fmus=build_fmus(tmp / "fmus"))
+        ref = solve_deterministic(Parameters(), t_end=T_END, dt_output=GRID).state("q1")
+
+        with load_system(ssp) as system:
+            def error(res):
+                assert res.success, res.message
+                return float(np.max(np.abs(res.column("car.q1") - ref)))
+
+            fixed = []
+            for h in (0.04, 0.02, 0.01, 0.005):
+                r = run_cosim(system, MasterConfig(step=h, t_end=T_END, record=("car.q1",),
+                                                   record_every=round(GRID / h)))
+                fixed.append({"step_s": h, "error_m": error(r), "fmu_steps": r.n_fmu_steps})
+            (h1, e1), (h2, e2) = [(f["step_s"], f["error_m"]) for f in fixed[-2:]]
+            p = float(np.log(e1 / e2) / np.log(h1 / h2))
+            c = e2 / h2 ** p
+
+            def fixed_fmu_steps(err):  # both FMUs, 0-60 s, at the step of this accuracy
+                return 2 * T_END / (err / c) ** (1 / p)
+
+            report["fixed"] = fixed
+            report["fixed_error_fit"] = {"C": c, "order": p}
+
+            ec = []
+            for tol in (1e-5, 1e-6, 1e-7, 1e-8):
+                r = run_cosim(system, MasterConfig(step=GRID, t_end=T_END, record=("car.q1",),
+                                                   error_control=tol))
+                e = error(r)
+                ec.append({"tol": tol, "error_m": e, "accepted": r.n_steps,
+                           "rejected": r.n_rejected, "fmu_steps": r.n_fmu_steps,
+                           "kept_step_s_median": float(np.median(r.accepted_steps[:, 1]) / 2),
+                           "fixed_fmu_steps_same_error": fixed_fmu_steps(e),
+                           "ratio_to_fixed": r.n_fmu_steps / fixed_fmu_steps(e)})
+            report["error_control"] = ec
+
+            n_win = round(T_END / WINDOW)
+            signals = {}
+            saved = master_mod.run_fixed
+            try:
+                for k in [-1, *range(n_win)]:
+                    master_mod.run_fixed = scheduled_loop(
+                        lambda t, k=k: COARSE if k * WINDOW <= t < (k + 1) * WINDOW else FINE)
+                    r = run_cosim(system, MasterConfig(step=GRID, t_end=T_END,
+                                                       record=("car.q1",)))
+                    assert r.success, r.message
+                    signals[k] = r.column("car.q1") - ref
+            finally:
+                master_mod.run_fixed = saved
+    base = signals[-1]
+    scale = (COARSE / FINE) ** p - 1
+    d = np.array([(signals[k] - base) / scale for k in range(n_win)])  # at h = FINE
+    weight = np.abs(d).max(axis=1)
+
+    def predicted(hk):
+        return float(np.max(np.abs((((hk / FINE) ** p)[:, None] * d).sum(axis=0))))
+
+    def uniform_step(target):
+        return max(h for h in np.geomspace(1e-3, GRID, 3000) if predicted(np.full(n_win, h))
+                   <= target)
+
+    oracle = []
+    shape = weight ** (-1 / (p + 1))
+    for target in (fixed[1]["error_m"], fixed[2]["error_m"]):
+        s = max(s for s in np.geomspace(1e-4, 10, 4000)
+                if predicted(np.minimum(s * shape, GRID)) <= target)
+        hk = np.minimum(s * shape, GRID)
+        steps_best = float((WINDOW / hk).sum())
+        steps_uniform = T_END / uniform_step(target)
+        oracle.append({"target_error_m": target, "best_schedule_steps": steps_best,
+                       "uniform_steps": steps_uniform, "ratio": steps_best / steps_uniform,
+                       "best_steps_s_by_window": [float(x) for x in hk]})
+    report["oracle"] = {
+        "window_s": WINDOW,
+        "error_added_by_window_at_0.04_s_m": [float(np.abs(signals[k] - base).max())
+                                              for k in range(n_win)],
+        "superposition_residual_m": float(np.max(np.abs(d.sum(axis=0) - base))),
+        "error_at_0.01_s_m": float(np.max(np.abs(base))),
+        "schedules": oracle,
+    }
+    best = min(o["ratio"] for o in oracle)
+    report["bound"] = {
+        "step_doubling_fmu_steps_per_kept_step": 1.5,
+        "best_oracle_ratio": best,
+        "step_doubling_can_beat_fixed_here": bool(best * 1.5 < 1.0),
+        "best_possible_ratio_to_fixed": best * 1.5,
+    }
+
+    # contrast: the linear pair of the tests, where error control wins
+    import scipy.linalg
+
+    with tempfile.TemporaryDirectory() as tmp:
+        pair = LinearPair(a1=20.0, k1=1.0, a2=0.5, k2=-2.0)
+        z0, t_end, out = (1.0, 0.0), 10.0, 0.1
+        path = write_pair_system(Path(tmp) / "ec.ssp",
+                                 build_linear_lag_fmu(Path(tmp) / "LinearLag.fmu"), pair,
+                                 x0=z0)
+        with load_system(path) as system:
+            r = run_cosim(system, MasterConfig(step=out, t_end=t_end, error_control=1e-5,
+                                               max_halvings=12))
+    exact = np.array([scipy.linalg.expm(pair.continuous_matrix * t) @ z0 for t in r.times])
+    achieved = float(np.max(np.abs(r.values() - exact)))
+    for j in range(20):
+        h = out / 2 ** j
+        n = round(t_end / h)
+        if np.max(np.abs(pair.recursion(z0, h, n)[:: 2 ** j] - exact)) <= achieved:
+            break
+    report["linear_pair"] = {"error": achieved, "error_control_fmu_steps": r.n_fmu_steps,
+                             "fixed_step_s": h, "fixed_fmu_steps": 2 * n,
+                             "ratio_to_fixed": r.n_fmu_steps / (2 * n)}
+    print(json.dumps(report, indent=2))
+    return report
+
+
+if __name__ == "__main__":
+    main()
