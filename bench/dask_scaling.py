@@ -26,7 +26,7 @@ merge), and as the round trip of an empty task; the client's CPU time per chunk 
 difference of its CPU time between the small-chunk and the default run, per extra chunk.
 The CPU the idle cluster's processes (client with scheduler, workers, nannies) use per
 second of wall time is measured with the library's quiet settings
-(``parallel.LOCAL_CLUSTER_CONFIG``) and with Dask's defaults. A compute-only two-thread probe
+(``backends.LOCAL_CLUSTER_CONFIG``) and with Dask's defaults. A compute-only two-thread probe
 (``montecarlo_bench.two_core_scaling``, ~2 on two free cores) runs before and after: on a
 machine whose second core is shared the speed-ups are bounded by it.
 
@@ -75,16 +75,16 @@ def idle_cluster_cpu(config=None, seconds: float = 4.0) -> dict:
     import dask
     import psutil
 
-    from building_sway import parallel
+    from building_sway import backends
 
-    saved = parallel.LOCAL_CLUSTER_CONFIG
+    saved = backends.LOCAL_CLUSTER_CONFIG
     if config is not None:  # a plain LocalCluster with these settings
-        parallel.LOCAL_CLUSTER_CONFIG = config
+        backends.LOCAL_CLUSTER_CONFIG = config
     try:
         with dask.config.set(dask.config.config):  # leaves the global settings unchanged
-            backend = parallel.DaskBackend.local(2)
+            backend = backends.DaskBackend.local(2)
     finally:
-        parallel.LOCAL_CLUSTER_CONFIG = saved
+        backends.LOCAL_CLUSTER_CONFIG = saved
     try:
         workers = [psutil.Process(p) for p in backend.worker_pids().values()]
         nannies = [w.parent() for w in workers]
