@@ -180,21 +180,12 @@ def cosim_ensemble(path, config, *, backend: Backend | None = None,
     :func:`montecarlo_ensemble`; the identity of a stored run is the SHA-256 of the system
     file(s) and the ensemble settings.
     """
-    import numpy as np
-
     from .cosim import ensemble as ce
-    from .cosim.system import load_system
     from .resultstore import ResultStore, decode_cosim_chunk, encode_cosim_chunk
-    from .stats import EnsembleStatistics, PairwiseReduction
+    from .stats import PairwiseReduction
 
     path = Path(path)
-    with load_system(str(path)) as system:  # validate here, before any worker starts
-        ce._check_seed_parameter(system, config.seed_parameter)
-        labels = ce._labels(system, config)
-        for output in labels.values():
-            system.resolve_output(output)
-        params = {name: {p.name: p.value for p in c.parameters.values()}
-                  for name, c in system.components.items()}
+    plan = ce.plan_ensemble(path, config)  # validate here, before any worker starts
     chunks = chunk_ranges(config.n_blocks, blocks_per_chunk)
     store = None
     if results is not None:
@@ -220,25 +211,9 @@ def cosim_ensemble(path, config, *, backend: Backend | None = None,
                       backend=backend, store=store, encode=encode_cosim_chunk,
                       decode=decode_cosim_chunk, progress=progress,
                       desc="co-simulation ensemble", key="cosim")
-    # the statistics object as run_cosim_ensemble builds it (tests compare them bit for bit)
-    mc = config.master
-    times = mc.t_start + np.arange(0, mc.n_steps + 1, mc.record_every) * mc.step
-    if mc.n_steps % mc.record_every:
-        times = np.append(times, mc.t_end)
-    failed, first = state["failed"], state["first"]
-    if first is None:
-        success = True
-        message = (f"{config.n_samples} co-simulation runs ({mc.algorithm}, step "
-                   f"{mc.step:g} s, {mc.n_steps} steps), seeds {config.seed}.."
-                   f"{config.seed + config.n_samples - 1}")
-    else:
-        success = False
-        message = (f"{failed} of {config.n_samples} runs failed; the first (sample {first[1]}, "
-                   f"seed {config.seed + first[1]}) at t = {first[0]:.6g} s: {first[2]}")
-    stats = EnsembleStatistics.from_moments(
-        reduction.result(), times, tuple(labels), seed=config.seed,
-        block_size=config.block_size, dt=mc.step, params=params, success=success,
-        message=message, n_diverged=failed, settings=config)
+    # the statistics object of run_cosim_ensemble (tests compare them bit for bit)
+    stats = ce.ensemble_statistics(reduction.result(), plan, config, n_failed=state["failed"],
+                                   first_failure=state["first"])
     if store is not None:
         store.finish()
     return EnsembleRun(stats, run, None if store is None else store.path,

@@ -263,8 +263,7 @@ def encode_chunk_result(result) -> bytes:
     arrays: dict[str, Any] = {
         "n_diverged": np.int64(result.n_diverged),
         "first_divergence": np.array(result.first_divergence or (-1, -1), dtype=np.int64)}
-    # PairwiseReduction has no public node accessor; its node dict is read here only
-    for j, ((level, index), node) in enumerate(sorted(result.moments._nodes.items())):
+    for j, ((level, index), node) in enumerate(result.moments.nodes()):
         m2, m3, m4 = node.central_sums
         arrays[f"node{j}_key"] = np.array([level, index, node.count], dtype=np.int64)
         arrays[f"node{j}_mean"] = node.mean
@@ -278,16 +277,15 @@ def decode_chunk_result(data: bytes):
     from .stats import PairwiseReduction, RunningMoments
 
     arrays = decode_arrays(data)
-    red = PairwiseReduction()
+    nodes = []
     j = 0
     while f"node{j}_key" in arrays:
         level, index, count = (int(v) for v in arrays[f"node{j}_key"])
-        node = RunningMoments.from_arrays(count, arrays[f"node{j}_mean"], arrays[f"node{j}_m2"],
-                                          arrays[f"node{j}_m3"], arrays[f"node{j}_m4"])
-        part = PairwiseReduction()
-        part._nodes[(level, index)] = node  # see encode_chunk_result
-        red.merge(part)
+        nodes.append(((level, index), RunningMoments.from_arrays(
+            count, arrays[f"node{j}_mean"], arrays[f"node{j}_m2"], arrays[f"node{j}_m3"],
+            arrays[f"node{j}_m4"])))
         j += 1
+    red = PairwiseReduction.from_nodes(nodes)
     first = tuple(int(v) for v in arrays["first_divergence"])
     return ChunkResult(red, int(arrays["n_diverged"]), None if first == (-1, -1) else first)
 

@@ -212,7 +212,7 @@ class PairwiseReduction:
 
     def merge(self, other: "PairwiseReduction") -> "PairwiseReduction":
         """Add all blocks of ``other`` (in place; returns self)."""
-        for (level, index), node in sorted(other._nodes.items()):
+        for (level, index), node in other.nodes():
             self._insert(level, index, node.copy())
         return self
 
@@ -231,6 +231,21 @@ class PairwiseReduction:
             left, right = (node, other) if index % 2 == 0 else (other, node)
             node = left.merge(right)  # left is owned by the tree: merged in place
             level, index = level + 1, index >> 1
+
+    def nodes(self) -> list[tuple[tuple[int, int], RunningMoments]]:
+        """The stored nodes ``((level, index), statistics)``, sorted (the statistics are the
+        tree's own objects: do not modify them). With :meth:`from_nodes` this is the
+        bit-exact serial form of the reduction."""
+        return sorted(self._nodes.items())
+
+    @classmethod
+    def from_nodes(cls, nodes) -> "PairwiseReduction":
+        """The reduction holding these ``((level, index), statistics)`` nodes (copied);
+        ``ValueError`` if they overlap."""
+        red = cls()
+        for (level, index), node in sorted(nodes, key=lambda item: item[0]):
+            red._insert(int(level), int(index), node.copy())
+        return red
 
     @property
     def block_ranges(self) -> list[tuple[int, int]]:

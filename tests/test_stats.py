@@ -183,6 +183,26 @@ def test_pairwise_reduction_keeps_few_nodes_and_rejects_overlaps_and_gaps():
         PairwiseReduction().result()
 
 
+def test_pairwise_reduction_round_trips_through_its_nodes():
+    _, blocks = _blocks(n_blocks=13)
+    red = PairwiseReduction()
+    for k in range(3, 13):  # blocks 3..12: several nodes of different levels
+        red.add(k, blocks[k])
+    keys = [key for key, _ in red.nodes()]
+    assert keys == sorted(keys) and len(keys) > 1
+    copy = PairwiseReduction.from_nodes(red.nodes())
+    assert copy.block_ranges == red.block_ranges
+    for k in range(3):  # completing both gives the one-pass tree's bits
+        red.add(k, blocks[k])
+        copy.add(k, blocks[k])
+    ref = _reduce([range(13)], blocks)
+    for got in (red.result(), copy.result()):
+        for a, b in zip((got.mean, *got.central_sums), (ref.mean, *ref.central_sums)):
+            assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="overlap"):
+        PairwiseReduction.from_nodes([((1, 0), blocks[0]), ((0, 1), blocks[1])])
+
+
 def test_add_does_not_modify_the_callers_moments():
     _, blocks = _blocks(n_blocks=2)
     before = blocks[0].mean
