@@ -23,6 +23,9 @@ __all__ = ["Stop", "run_fixed", "run_error_control", "check_divergence", "square
            "progress_bar"]
 
 
+LEARNED_GROWTH_STEPS = 32  # accepted steps a measured error growth is used for
+
+
 def squared_limit(limit: float) -> float:
     """Bound on y @ y for the quick divergence test (a full test follows when exceeded)."""
     return limit * limit if limit < 1e154 else sys.float_info.max
@@ -154,7 +157,10 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
     n_comp = len(coupler.slaves)
     tol, rtol = cfg.error_control, cfg.error_rtol
     assumed = 2.0 ** (cfg.error_order + 1)  # err(2H) / err(H) for a local error ~ H^(p+1)
-    growth: dict[int, float] = {}  # err(2m) / err(m) measured from the same point, by m
+    # err(2m) / err(m) measured from the same point, by m: (ratio, accepted steps then);
+    # forgotten after LEARNED_GROWTH_STEPS accepted steps, so that a ratio measured in
+    # another regime of the run cannot hold the step down for good
+    growth: dict[int, tuple[float, int]] = {}
     y = coupler.Y
     lim2 = squared_limit(cfg.output_limit)
     bar = progress_bar(cfg.progress, cfg.n_steps)
@@ -199,19 +205,24 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                     if rejected is not None and rejected[:2] == (n, 2 * m) and err > 0.0:
                         # 2m was just rejected from this very point: the measured growth
                         # of the error replaces the assumed one for this step size
-                        growth[m] = max(2.0, rejected[2] / err)
+                        growth[m] = (max(2.0, rejected[2] / err), stats["n_steps"])
                     n += m
                     stats["n_steps"] += 1
                     history.append((t, t1 - t))
                     stats["min_step"] = min(stats["min_step"], t1 - t)
-                    grow = err * growth.get(m, assumed) <= 1.0
+                    g, since = growth.get(m, (assumed, stats["n_steps"]))
+                    if stats["n_steps"] - since > LEARNED_GROWTH_STEPS:
+                        g = assumed
+                        del growth[m]
+                    grow = err * g <= 1.0
                     if n % every == 0 or n == total:
                         recorder.record(t0 + n * tick, y)
                     if bar is not None and n % big == 0:
                         bar.update(1)
                 else:
                     stats["n_rejected"] += 1
-                    rejected = (n, m, err)
+                    # a discard (err = inf) says nothing about how the error grows
+                    rejected = (n, m, err) if math.isfinite(err) else None
                     if fail is not None:
                         coupler.warnings.append(f"{fail[0].name}: fmi2Discard at t = "
                                                 f"{t:.9g} s; step halved")
