@@ -257,6 +257,27 @@ def test_discard_is_retried_with_smaller_steps(small_fmus, tmp_path, name):
     np.testing.assert_array_equal(res.values(), fine.values())
 
 
+def test_error_control_does_not_keep_retrying_a_discarded_step(small_fmus, tmp_path):
+    """An FMU refusing steps longer than 0.025 s under error control: the step is halved
+    until the trial step of H = 0.025 s passes, and a discarded 2H is retried only every 32
+    accepted steps (growing after every step would be rejected at every other one). The
+    kept half steps give exactly the fixed run at H/2."""
+    src = f"resources/{small_fmus['lag'].name}"
+    comps = [lag_component("lag1", src, a=1.0, k=0.5, x0=1.0),
+             lag_component("lag2", src, a=2.0, k=-1.5, max_step=0.025)]
+    conns = [("lag2", "y", "lag1", "u"), ("lag1", "y", "lag2", "u")]
+    path = write_system(tmp_path / "d.ssp", comps, conns, {src: small_fmus["lag"]})
+    with load_system(path) as system:
+        res = run_cosim(system, MasterConfig(step=0.1, t_end=2.0, record=REC,
+                                             error_control=1e9))
+        fine = run_cosim(system, MasterConfig(step=0.0125, t_end=2.0, record=REC,
+                                              record_every=8))
+    assert res.success, res.message
+    assert res.n_steps == 80 and np.all(np.abs(res.accepted_steps[:, 1] - 0.025) < 1e-12)
+    assert 2 <= res.n_rejected <= 2 + 80 // 32, res.n_rejected
+    np.testing.assert_array_equal(res.values(), fine.values())
+
+
 def test_discard_at_every_step_size_gives_up(small_fmus, tmp_path):
     with _probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=2) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, record=REC, rollback=True,

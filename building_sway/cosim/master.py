@@ -31,13 +31,14 @@ as a direct product).
   the next 32 accepted steps, then measured again), so that a system whose true order is
   higher does not retry a too-large step over and over; H never exceeds ``step``, and
   steps never cross the output grid (multiples of ``step``), where results are recorded.
-  A discard counts as a rejection (and measures nothing). ``tol`` bounds the *local*
-  error of each accepted step, as in ODE solvers; how local errors add up to the global
-  error depends on the system: they are damped away in dissipative systems, and amplified
-  near a resonance (the standard system passing omega_1 = Omega0: there step doubling
-  cannot beat the fixed step, see ``bench/error_control.py`` and BENCHMARKS.md). Step
-  doubling needs deterministic FMUs: with narrow-band sway the BuildingSway FMU draws its
-  noise per step, so one step of H and two of H/2 see different noise.
+  A discard counts as a rejection with g = inf (2H is retried 32 steps later). ``tol``
+  bounds the *local* error of each accepted step, as in ODE solvers; how local errors add
+  up to the global error depends on the system: they are damped away in dissipative
+  systems, and amplified near a resonance (the standard system passing omega_1 = Omega0:
+  there step doubling cannot beat the fixed step, see ``bench/error_control.py`` and
+  BENCHMARKS.md). Step doubling needs deterministic FMUs: with narrow-band sway the
+  BuildingSway FMU draws its noise per step, so one step of H and two of H/2 see
+  different noise.
 
 Rollback needs ``fmi2GetFMUstate``/``fmi2SetFMUstate`` of every FMU: both modes check the
 ``canGetAndSetFMUstate`` capability of each FMU before anything runs and refuse with a

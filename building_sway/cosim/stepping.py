@@ -221,8 +221,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                         bar.update(1)
                 else:
                     stats["n_rejected"] += 1
-                    # a discard (err = inf) says nothing about how the error grows
-                    rejected = (n, m, err) if math.isfinite(err) else None
+                    rejected = (n, m, err)  # a discard (err = inf): 2m not retried soon
                     if fail is not None:
                         coupler.warnings.append(f"{fail[0].name}: fmi2Discard at t = "
                                                 f"{t:.9g} s; step halved")
