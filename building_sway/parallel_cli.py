@@ -121,12 +121,12 @@ def _add_mc_options(p, samples: int) -> None:
                    "(default: every step)")
 
 
-def _print_messages(messages) -> None:
+def print_store_messages(messages) -> None:
     for m in messages:
         print(f"building-sway: note: {m}", file=sys.stderr)
 
 
-def _resume_hint(results) -> None:
+def resume_hint(results) -> None:
     """On Ctrl-C: say how to continue (the finished chunks are stored)."""
     if results is not None:
         print(f"building-sway: note: the finished chunks are stored in {results}; continue "
@@ -153,9 +153,9 @@ def _cmd_montecarlo(args) -> int:
                                       resume=resume, recompute_corrupt=args.recompute_corrupt,
                                       blocks_per_chunk=per, progress=args.progress)
     except KeyboardInterrupt:
-        _resume_hint(results)
+        resume_hint(results)
         raise
-    _print_messages(out.messages)
+    print_store_messages(out.messages)
     st = out.statistics
     if not st.success:
         raise CommandError(st.message)
@@ -203,9 +203,9 @@ def _cmd_sweep(args) -> int:
                             common_random_numbers=args.common_random_numbers,
                             progress=args.progress)
     except KeyboardInterrupt:
-        _resume_hint(results)
+        resume_hint(results)
         raise
-    _print_messages(res.messages)
+    print_store_messages(res.messages)
     out = Path(args.out)
     table = write_csv(out / "sweep.csv", res.columns)
     from analysis.design_report import plot_sweep
