@@ -2,7 +2,7 @@
 
 Case: the paper's (Section 5, zeta_f = 0.01), 20,000 Monte Carlo samples, t in [0, 60] s, the
 default step dt = 1/28 s, statistics at every step, the library's automatic chunk size for 2
-workers (``parallel.auto_blocks_per_chunk``: 40 seed blocks = 2560 samples, 8 chunks).
+workers (``parallel.auto_chunk_plan``: 8 chunks of 39-40 seed blocks, 2500 samples).
 Side by side in one run, interleaved round by round (so a change of the machine's load hits
 all of them alike), medians (and minima, less sensitive to other processes) over the
 rounds:
@@ -19,13 +19,15 @@ rounds:
 * ``dask_2_workers_small_chunks``: the Dask run with chunks of 8 blocks (40 chunks), which
   shows what each chunk costs.
 
-All modes must give bit-identical statistics (checked). Dask's overhead per chunk is reported
+All modes must give bit-identical statistics (checked). Besides the ratios of the medians,
+the medians of the ratios paired within each round are printed (``per_round_median_*``):
+the machine is shared and its load drifts between rounds. Dask's overhead per chunk is reported
 twice: from the run itself, ``(wall x workers - sum of in-worker compute times) / chunks``
 (idle worker time per chunk: scheduling, transfer of the chunk's statistics, the client's
 merge), and as the round trip of an empty task; the client's CPU time per chunk is the
 difference of its CPU time between the small-chunk and the default run, per extra chunk.
-The CPU the idle cluster's processes (client with scheduler, workers, nannies) use per
-second of wall time is measured with the library's quiet settings
+The CPU the idle cluster's processes (this process, which holds the client, the scheduler
+and the Nanny objects, and the two workers) use per second of wall time is measured with the library's quiet settings
 (``backends.LOCAL_CLUSTER_CONFIG``) and with Dask's defaults. A compute-only two-thread probe
 (``montecarlo_bench.two_core_scaling``, ~2 on two free cores) runs before and after: on a
 machine whose second core is shared the speed-ups are bounded by it.
@@ -68,7 +70,9 @@ def empty_task(i):
 
 
 def idle_cluster_cpu(config=None, seconds: float = 4.0) -> dict:
-    """CPU seconds per wall second of an idle local 2-worker cluster, by process kind.
+    """CPU seconds per wall second of an idle local 2-worker cluster, by process: this
+    process (the client, the scheduler and the Nanny objects, which a ``LocalCluster`` runs
+    here) and the two worker processes.
 
     ``config``: Dask settings for the cluster's creation (``{}``: Dask's defaults), else
     the library's ``LOCAL_CLUSTER_CONFIG``."""
@@ -87,33 +91,30 @@ def idle_cluster_cpu(config=None, seconds: float = 4.0) -> dict:
         backends.LOCAL_CLUSTER_CONFIG = saved
     try:
         workers = [psutil.Process(p) for p in backend.worker_pids().values()]
-        nannies = [w.parent() for w in workers]
+        assert all(w.ppid() == os.getpid() for w in workers)  # spawned by the nannies here
         time.sleep(1.0)
 
         def cpu(procs):
             return sum(sum(p.cpu_times()[:2]) for p in procs)
 
-        c0, w0, n0 = time.process_time(), cpu(workers), cpu(nannies)
+        c0, w0 = time.process_time(), cpu(workers)
         time.sleep(seconds)
-        c1, w1, n1 = time.process_time(), cpu(workers), cpu(nannies)
+        c1, w1 = time.process_time(), cpu(workers)
     finally:
         backend.close()
-    out = {"client_and_scheduler": (c1 - c0) / seconds, "workers": (w1 - w0) / seconds,
-           "nannies": (n1 - n0) / seconds}
+    out = {"client_scheduler_nannies": (c1 - c0) / seconds, "workers": (w1 - w0) / seconds}
     out["total_cores"] = sum(out.values())
     return out
 
 
-def one_run(backend, params, settings, n_samples, seed, bpc, store_dir=None):
+def one_run(backend, params, settings, n_samples, seed, chunks, store_dir=None):
     """(wall [s], sum of chunk compute times [s], n_chunks, EnsembleStatistics, time in
     ResultStore.save [s])."""
     from building_sway import montecarlo as mc
-    from building_sway.parallel import chunk_ranges, run_chunked
+    from building_sway.parallel import run_chunked
     from building_sway.resultstore import (ResultStore, decode_chunk_result,
                                            encode_chunk_result)
 
-    n_blocks = -(-n_samples // settings.block_size)
-    chunks = chunk_ranges(n_blocks, bpc)
     total = mc.ChunkResult()
     compute = [0.0]
 
@@ -151,24 +152,25 @@ def main(argv=None) -> dict:
     ap.add_argument("--samples", type=int, default=20_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--blocks-per-chunk", type=int, default=None,
-                    help="default: parallel.auto_blocks_per_chunk for 2 workers")
+                    help="default: parallel.auto_chunk_plan for 2 workers")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
 
     import numpy as np
 
     from building_sway import montecarlo as mc
-    from building_sway.parallel import DaskBackend, InProcessBackend, auto_blocks_per_chunk
+    from building_sway.parallel import (DaskBackend, InProcessBackend, auto_chunk_plan,
+                                        chunk_ranges)
     from building_sway.params import Parameters
     from montecarlo_bench import two_core_scaling
 
     params = Parameters().replace(filter_damping_ratio=0.01)
     settings = mc.MonteCarloSettings()
-    n, seed, bpc = args.samples, args.seed, args.blocks_per_chunk
+    n, seed = args.samples, args.seed
     n_blocks = -(-n // settings.block_size)
-    if bpc is None:
-        bpc = auto_blocks_per_chunk(n_blocks, 2)
-    small = min(8, bpc)
+    plan = (auto_chunk_plan(n_blocks, 2) if args.blocks_per_chunk is None
+            else chunk_ranges(n_blocks, args.blocks_per_chunk))
+    small = chunk_ranges(n_blocks, 8)
     mc.run_montecarlo(params, n_samples=256, seed=0, progress=False)  # load kernels here
     probe_before = two_core_scaling()
     idle_quiet = idle_cluster_cpu()
@@ -178,7 +180,7 @@ def main(argv=None) -> dict:
     dask = DaskBackend.local(2)
     cluster_start_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    one_run(dask, params, settings, 1024, 0, 1)  # every worker loads the kernels
+    one_run(dask, params, settings, 1024, 0, chunk_ranges(16, 1))  # every worker loads the kernels
     warmup_s = time.perf_counter() - t0
     # round trip of empty tasks (after a warm-up batch)
     futs = dask.client.map(empty_task, range(50), pure=False)
@@ -205,10 +207,10 @@ def main(argv=None) -> dict:
         for rep in range(args.repeats):
             load.append(os.getloadavg()[0])
             for name, backend, store, per in (
-                    ("inprocess_1_thread", inproc1, None, bpc),
-                    ("inprocess_2_threads", inproc2, None, bpc),
-                    ("dask_2_workers", dask, None, bpc),
-                    ("dask_2_workers_with_store", dask, Path(tmp) / f"r{rep}", bpc),
+                    ("inprocess_1_thread", inproc1, None, plan),
+                    ("inprocess_2_threads", inproc2, None, plan),
+                    ("dask_2_workers", dask, None, plan),
+                    ("dask_2_workers_with_store", dask, Path(tmp) / f"r{rep}", plan),
                     ("dask_2_workers_small_chunks", dask, None, small)):
                 c0 = time.process_time()
                 wall, comp, n_chunks, stats, saving = one_run(backend, params, settings, n,
@@ -239,9 +241,9 @@ def main(argv=None) -> dict:
     speed_2 = med["inprocess_2_threads"] / med["dask_2_workers"]
     report = {
         "case": "paper, zeta_f = 0.01, t in [0, 60] s, dt = 1/28 s, statistics every step",
-        "n_samples": n, "seed": seed, "blocks_per_chunk": bpc,
-        "samples_per_chunk": bpc * settings.block_size, "n_chunks": -(-n_blocks // bpc),
-        "small_chunks_blocks_per_chunk": small, "small_chunks_n_chunks": -(-n_blocks // small),
+        "n_samples": n, "seed": seed, "n_chunks": len(plan),
+        "blocks_per_chunk": sorted({b - a for a, b in plan}),
+        "small_chunks_blocks_per_chunk": 8, "small_chunks_n_chunks": len(small),
         "repeats": args.repeats,
         "median_wall_s": med,
         "min_wall_s": best,
@@ -251,6 +253,13 @@ def main(argv=None) -> dict:
         "dask_speedup_vs_inprocess_2_threads": speed_2,
         "target_vs_2_threads": 0.9, "meets_target_vs_2_threads": speed_2 >= 0.9,
         "inprocess_2_thread_speedup": med["inprocess_1_thread"] / med["inprocess_2_threads"],
+        # paired within each round (the load drifts between rounds), then the median
+        "per_round_median_dask_speedup_vs_1_thread": statistics.median(
+            a / b for a, b in zip(walls["inprocess_1_thread"], walls["dask_2_workers"])),
+        "per_round_median_dask_speedup_vs_2_threads": statistics.median(
+            a / b for a, b in zip(walls["inprocess_2_threads"], walls["dask_2_workers"])),
+        "per_round_median_inprocess_2_thread_speedup": statistics.median(
+            a / b for a, b in zip(walls["inprocess_1_thread"], walls["inprocess_2_threads"])),
         "best_of_rounds_dask_speedup_vs_1_thread": best["inprocess_1_thread"]
         / best["dask_2_workers"],
         "best_of_rounds_dask_speedup_vs_2_threads": best["inprocess_2_threads"]
@@ -258,9 +267,9 @@ def main(argv=None) -> dict:
         "small_chunks_speedup_vs_inprocess_2_threads": med["inprocess_2_threads"]
         / med["dask_2_workers_small_chunks"],
         "client_cpu_s_median": {k: statistics.median(v) for k, v in client_cpu.items()},
-        "client_cpu_ms_per_chunk": 1e3 * (statistics.median(client_cpu[
-            "dask_2_workers_small_chunks"]) - statistics.median(client_cpu["dask_2_workers"]))
-        / max(1, -(-n_blocks // small) - -(-n_blocks // bpc)),
+        "client_cpu_ms_per_chunk": None if len(small) <= len(plan) else 1e3 * (
+            statistics.median(client_cpu["dask_2_workers_small_chunks"])
+            - statistics.median(client_cpu["dask_2_workers"])) / (len(small) - len(plan)),
         "idle_cluster_cpu_cores_library_settings": idle_quiet,
         "idle_cluster_cpu_cores_dask_defaults": idle_default,
         "store_client_time_per_chunk_ms": statistics.median(save_ms),

@@ -10,18 +10,20 @@ q1_ref from the in-process deterministic solver (DOP853, rtol 1e-10). Work = FMU
 2. ``error_control``: step doubling (``MasterConfig.error_control = tol``, largest step
    0.08 s) for several tolerances, each with the FMU steps the fixed step of the same
    accuracy needs (from the fit) and the ratio.
-3. ``oracle``: the best any step-size controller could do here. The run is cut into 12
-   windows of 5 s; in turn, one window is run at 0.04 s and the rest at 0.01 s (a prescribed
-   step schedule: the bench replaces the master's fixed-step loop by one that follows the
-   schedule). To first order the error signal is a sum of window contributions
-   ``D_k(t) (h_k / 0.01)^p`` (the superposition residual is reported); the step sizes
-   ``h_k ~ max|D_k|^(-1/(p+1))`` minimise the number of steps for a given error (Lagrange),
-   scaled until the predicted signed error meets the target. Its macro steps, over those of
-   the uniform step of the same error, bound what knowing where the error matters can save.
-4. ``bound``: step doubling takes, for every accepted step H, one step of H and two of H/2
-   per FMU and keeps the halves: at least 1.5 times the FMU steps of the fixed step H/2,
-   before any rejection. So it can need fewer FMU steps than the fixed step of the same
-   accuracy only where the oracle ratio is below 1 / 1.5.
+3. ``best_schedule``: how much knowing *where* the error matters could save. The run is
+   cut into 15 windows of 4 s (50 output intervals each); in turn, one window is run at
+   0.04 s and the rest at 0.01 s (a prescribed step schedule: the bench replaces the
+   master's fixed-step loop by one that follows the schedule). To first order the error
+   signal is a sum of window contributions ``D_k(t) (h_k / 0.01)^p`` (the superposition
+   residual is reported). With x_k = (h_k / 0.01)^p the error limit is linear in x and the
+   number of steps convex, so the schedule with the fewest steps whose predicted signed
+   error stays within the target is found exactly (SLSQP); its steps, rounded down to
+   divisors of the output interval, are then run for real, and its measured steps are
+   compared with the fixed step of the same measured error. This is the best over steps
+   constant on 4 s windows within the first-order model, not a proof over all schedules.
+4. ``verdict``: step doubling takes, for every accepted step H, one step of H and two of H/2
+   per FMU and keeps the halves: at least 1.5 times the FMU steps of running the kept
+   steps directly, before any rejection, even if it chose the best schedule.
 5. ``linear_pair``: for contrast, a case where it does win (the test
    ``test_error_control_reaches_tolerance_with_fewer_steps``: a fast transient, then slow
    decay; the fixed step's error from the closed-form recursion).
@@ -47,7 +49,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 T_END, GRID = 60.0, 0.08  # s; output grid (every step size used divides it)
-WINDOW, FINE, COARSE = 5.0, 0.01, 0.04  # s
+WINDOW, FINE, COARSE = 4.0, 0.01, 0.04  # s (WINDOW: a multiple of GRID)
 
 
 def scheduled_loop(schedule):
@@ -70,6 +72,44 @@ def scheduled_loop(schedule):
         return cfg.t_end
 
     return run
+
+
+def run_scheduled(master_mod, system, schedule):
+    """A co-simulation run (0-T_END, record q1) with the step ``schedule(t)``."""
+    from building_sway.cosim.master import MasterConfig, run_cosim
+
+    saved = master_mod.run_fixed
+    master_mod.run_fixed = scheduled_loop(schedule)
+    try:
+        r = run_cosim(system, MasterConfig(step=GRID, t_end=T_END, record=("car.q1",)))
+    finally:
+        master_mod.run_fixed = saved
+    assert r.success, r.message
+    return r
+
+
+def best_schedule(d: np.ndarray, target: float, p: float) -> np.ndarray:
+    """Steps h_k [s] (one per window, at most GRID) minimising sum_k WINDOW / h_k subject to
+    max_t |sum_k (h_k / FINE)^p d_k(t)| <= target (convex in x_k = (h_k / FINE)^p)."""
+    from scipy.optimize import minimize
+
+    x_max = (GRID / FINE) ** p
+    n = len(d)
+
+    def steps(x):
+        return float(np.sum(WINDOW / (FINE * x ** (1 / p))))
+
+    def grad(x):
+        return -WINDOW / (p * FINE) * x ** (-1 / p - 1)
+
+    predicted = float(np.max(np.abs(d.sum(axis=0))))  # uniform x = 1 (h = FINE)
+    x0 = np.full(n, min(x_max, 0.99 * target / predicted))  # feasible start
+    cons = [{"type": "ineq", "fun": lambda x: target - d.T @ x, "jac": lambda x: -d.T},
+            {"type": "ineq", "fun": lambda x: target + d.T @ x, "jac": lambda x: d.T}]
+    res = minimize(steps, x0, jac=grad, method="SLSQP", constraints=cons,
+                   bounds=[(1e-6, x_max)] * n, options={"maxiter": 500, "ftol": 1e-12})
+    x = res.x if res.success else x0
+    return FINE * x ** (1 / p)
 
 
 def main() -> dict:
@@ -124,54 +164,44 @@ def main() -> dict:
 
             n_win = round(T_END / WINDOW)
             signals = {}
-            saved = master_mod.run_fixed
-            try:
-                for k in [-1, *range(n_win)]:
-                    master_mod.run_fixed = scheduled_loop(
-                        lambda t, k=k: COARSE if k * WINDOW <= t < (k + 1) * WINDOW else FINE)
-                    r = run_cosim(system, MasterConfig(step=GRID, t_end=T_END,
-                                                       record=("car.q1",)))
-                    assert r.success, r.message
-                    signals[k] = r.column("car.q1") - ref
-            finally:
-                master_mod.run_fixed = saved
-    base = signals[-1]
-    scale = (COARSE / FINE) ** p - 1
-    d = np.array([(signals[k] - base) / scale for k in range(n_win)])  # at h = FINE
-    weight = np.abs(d).max(axis=1)
+            for k in [-1, *range(n_win)]:
+                r = run_scheduled(master_mod, system, lambda t, k=k: COARSE if
+                                  k * WINDOW <= t + 1e-9 < (k + 1) * WINDOW else FINE)
+                signals[k] = r.column("car.q1") - ref
+            base = signals[-1]
+            scale = (COARSE / FINE) ** p - 1
+            d = np.array([(signals[k] - base) / scale for k in range(n_win)])  # at h = FINE
 
-    def predicted(hk):
-        return float(np.max(np.abs((((hk / FINE) ** p)[:, None] * d).sum(axis=0))))
-
-    def uniform_step(target):
-        return max(h for h in np.geomspace(1e-3, GRID, 3000) if predicted(np.full(n_win, h))
-                   <= target)
-
-    oracle = []
-    shape = weight ** (-1 / (p + 1))
-    for target in (fixed[1]["error_m"], fixed[2]["error_m"]):
-        s = max(s for s in np.geomspace(1e-4, 10, 4000)
-                if predicted(np.minimum(s * shape, GRID)) <= target)
-        hk = np.minimum(s * shape, GRID)
-        steps_best = float((WINDOW / hk).sum())
-        steps_uniform = T_END / uniform_step(target)
-        oracle.append({"target_error_m": target, "best_schedule_steps": steps_best,
-                       "uniform_steps": steps_uniform, "ratio": steps_best / steps_uniform,
-                       "best_steps_s_by_window": [float(x) for x in hk]})
-    report["oracle"] = {
+            schedules = []
+            for target in (fixed[1]["error_m"], fixed[2]["error_m"]):
+                hk = best_schedule(d, target, p)
+                real = GRID / np.ceil(GRID / hk - 1e-9)  # divisors of GRID, not larger
+                r = run_scheduled(master_mod, system, lambda t: real[min(
+                    int((t + 1e-9) // WINDOW), n_win - 1)])
+                e = error(r)
+                uniform = fixed_fmu_steps(e) / 2
+                schedules.append({
+                    "target_error_m": target,
+                    "model_steps": float((WINDOW / hk).sum()),
+                    "model_steps_s_by_window": [float(x) for x in hk],
+                    "run_steps_s_by_window": [float(x) for x in real],
+                    "run_error_m": e, "run_steps": r.n_steps,
+                    "fixed_steps_same_error": uniform,
+                    "ratio": r.n_steps / uniform})
+    report["best_schedule"] = {
         "window_s": WINDOW,
         "error_added_by_window_at_0.04_s_m": [float(np.abs(signals[k] - base).max())
                                               for k in range(n_win)],
         "superposition_residual_m": float(np.max(np.abs(d.sum(axis=0) - base))),
         "error_at_0.01_s_m": float(np.max(np.abs(base))),
-        "schedules": oracle,
+        "schedules": schedules,
     }
-    best = min(o["ratio"] for o in oracle)
-    report["bound"] = {
+    best = min(o["ratio"] for o in schedules)
+    report["verdict"] = {
         "step_doubling_fmu_steps_per_kept_step": 1.5,
-        "best_oracle_ratio": best,
-        "step_doubling_can_beat_fixed_here": bool(best * 1.5 < 1.0),
-        "best_possible_ratio_to_fixed": best * 1.5,
+        "best_schedule_ratio": best,
+        "doubling_with_best_schedule_ratio_to_fixed": 1.5 * best,
+        "could_beat_fixed": bool(1.5 * best < 1.0),
     }
 
     # contrast: the linear pair of the tests, where error control wins

@@ -19,9 +19,9 @@ from .backends import Backend, InProcessBackend, _positive_int
 from .params import range_error
 
 __all__ = ["DEFAULT_BLOCKS_PER_CHUNK", "Progress", "ChunkedRun", "run_chunked",
-           "auto_blocks_per_chunk", "chunk_ranges"]
+           "auto_chunk_plan", "balanced_ranges", "chunk_ranges"]
 
-DEFAULT_BLOCKS_PER_CHUNK = None  # Monte Carlo: automatic (auto_blocks_per_chunk)
+DEFAULT_BLOCKS_PER_CHUNK = None  # Monte Carlo: automatic (auto_chunk_plan)
 MIN_BLOCKS_PER_CHUNK, MAX_BLOCKS_PER_CHUNK = 8, 64  # 512 .. 4096 samples per chunk
 CHUNKS_PER_WORKER = 4  # automatic chunking: at least this many chunks per worker (balance)
 
@@ -194,15 +194,33 @@ def run_chunked(fn: Callable, chunk_args: Sequence[tuple], consume: Callable[[in
                       time.perf_counter() - t0)
 
 
-def auto_blocks_per_chunk(n_blocks: int, n_workers: int) -> int:
-    """Seed blocks per Monte Carlo chunk when the caller does not choose: at least
-    ``CHUNKS_PER_WORKER`` chunks per worker (so the last chunks balance), otherwise chunks
-    as large as possible within ``[MIN_BLOCKS_PER_CHUNK, MAX_BLOCKS_PER_CHUNK]`` blocks:
-    every chunk costs a Dask client about 7 ms of CPU (BENCHMARKS.md), which on a machine
-    whose cores all compute is taken from the chunks, and a stored chunk is what an
-    interrupted run loses at most (4096 samples of the paper's case: about 0.5 s on one core)."""
-    per = -(-int(n_blocks) // (CHUNKS_PER_WORKER * max(1, int(n_workers))))
-    return max(MIN_BLOCKS_PER_CHUNK, min(MAX_BLOCKS_PER_CHUNK, per))
+def auto_chunk_plan(n_blocks: int, n_workers: int) -> list[tuple[int, int]]:
+    """The chunk plan of a Monte Carlo run when the caller does not choose a chunk size:
+    ``CHUNKS_PER_WORKER`` chunks per worker (more where a chunk would exceed
+    ``MAX_BLOCKS_PER_CHUNK`` blocks; the count a multiple of the workers, so they finish
+    together), fewer where a chunk would have fewer than ``MIN_BLOCKS_PER_CHUNK`` blocks,
+    and sizes that differ by at most one block (:func:`balanced_ranges`). Chunks are as
+    large as that allows because every chunk costs a Dask client about 6 ms of CPU
+    (BENCHMARKS.md), which on a machine whose cores all compute is taken from the chunks;
+    a stored chunk is what an interrupted run loses at most (4096 samples of the paper's
+    case: about 0.5 s on one core)."""
+    n_blocks, w = int(n_blocks), max(1, int(n_workers))
+    k = w * max(CHUNKS_PER_WORKER, -(-n_blocks // (MAX_BLOCKS_PER_CHUNK * w)))
+    k = max(1, min(k, n_blocks // MIN_BLOCKS_PER_CHUNK))
+    return balanced_ranges(n_blocks, k)
+
+
+def balanced_ranges(n_items: int, n_chunks: int) -> list[tuple[int, int]]:
+    """``[start, stop)`` ranges of ``range(n_items)`` in ``n_chunks`` consecutive chunks whose
+    sizes differ by at most one (the first ``n_items % n_chunks`` are the larger)."""
+    n_items, n_chunks = int(n_items), _positive_int("chunks", n_chunks)
+    q, r = divmod(n_items, n_chunks)
+    out, a = [], 0
+    for i in range(min(n_chunks, n_items) if n_items else 0):
+        b = a + q + (i < r)
+        out.append((a, b))
+        a = b
+    return out
 
 
 def chunk_ranges(n_items: int, per_chunk: int) -> list[tuple[int, int]]:

@@ -43,13 +43,13 @@ from typing import Any
 from .backends import (DEFAULT_CONNECT_TIMEOUT, LOCAL_CLUSTER_CONFIG, Backend,  # noqa: F401
                        DaskBackend, InProcessBackend, make_backend)
 from .chunking import (DEFAULT_BLOCKS_PER_CHUNK, ChunkedRun, Progress,  # noqa: F401
-                       auto_blocks_per_chunk, chunk_ranges, run_chunked)
+                       auto_chunk_plan, balanced_ranges, chunk_ranges, run_chunked)
 from .errors import ParameterError
 
 __all__ = ["DEFAULT_CONNECT_TIMEOUT", "DEFAULT_BLOCKS_PER_CHUNK", "LOCAL_CLUSTER_CONFIG",
            "Backend", "InProcessBackend", "DaskBackend", "make_backend", "Progress",
-           "ChunkedRun", "run_chunked", "auto_blocks_per_chunk", "chunk_ranges", "EnsembleRun",
-           "montecarlo_identity", "montecarlo_ensemble", "cosim_ensemble"]
+           "ChunkedRun", "run_chunked", "auto_chunk_plan", "balanced_ranges", "chunk_ranges",
+           "EnsembleRun", "montecarlo_identity", "montecarlo_ensemble", "cosim_ensemble"]
 
 
 # --- Monte Carlo ensembles ------------------------------------------------------------------
@@ -103,7 +103,7 @@ def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, se
         (the stored chunk plan is used).
     blocks_per_chunk : int, optional
         Seed blocks (of ``settings.block_size`` samples) per chunk of a new run; default
-        :func:`auto_blocks_per_chunk` for the back-end's workers. Results do not depend on
+        :func:`auto_chunk_plan` for the back-end's workers. Results do not depend on
         it.
     recompute_corrupt : bool
         On resume, recompute chunks whose file fails its checksum instead of refusing.
@@ -118,9 +118,9 @@ def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, se
     n_samples, seed = mc._validate_run(n_samples, seed)
     n_blocks = -(-n_samples // settings.block_size)
     if blocks_per_chunk is None:
-        blocks_per_chunk = auto_blocks_per_chunk(
-            n_blocks, 1 if backend is None else backend.n_workers)
-    chunks = chunk_ranges(n_blocks, blocks_per_chunk)
+        chunks = auto_chunk_plan(n_blocks, 1 if backend is None else backend.n_workers)
+    else:
+        chunks = chunk_ranges(n_blocks, blocks_per_chunk)
     store = None
     if results is not None:
         store = ResultStore.open_run(results, identity=montecarlo_identity(

@@ -261,8 +261,9 @@ def add_commands(subparsers, parser_class=None) -> None:
                    "se_mean_, se_var_ of every state")
     p.add_argument("--plot", metavar="FILE.png", help="also plot means and variances")
     p.add_argument("--blocks-per-chunk", metavar="N", help="seed blocks (64 samples each) "
-                   "per chunk; default automatic: 8 to 64, at least 4 chunks per "
-                   "worker. Results do not depend on it")
+                   "per chunk of a new run (a resumed run keeps its stored plan); default "
+                   "automatic: 8 to 64, about 4 chunks per worker. Results do not depend "
+                   "on it")
     add_backend_options(p)
     p.set_defaults(func=_cmd_montecarlo)
 

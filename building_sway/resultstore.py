@@ -41,7 +41,7 @@ MANIFEST = "manifest.json"
 #: Modules of ``building_sway/`` that do not change the numbers of a run (input/output, CLI,
 #: back-ends); every other ``building_sway/*.py`` is hashed into the code version.
 NON_NUMERICAL_MODULES = ("__init__", "errors", "results", "resultstore", "parallel",
-                         "parallel_cli", "cli")
+                         "backends", "chunking", "parallel_cli", "cli")
 
 
 class ResultStoreError(ValueError):

@@ -284,22 +284,37 @@ def test_backend_choice_and_chunk_errors():
         _ensemble(resume=True)
 
 
-def test_automatic_chunk_size():
-    auto = parallel.auto_blocks_per_chunk
-    assert auto(313, 2) == 40  # 20,000 samples on 2 workers: 8 chunks (benchmark case)
-    assert auto(313, 1) == 64 and auto(15625, 2) == 64  # at most 4096 samples per chunk
-    assert auto(63, 2) == 8 and auto(1, 8) == 8  # at least 512 samples per chunk
-    for n_blocks in (100, 313, 1000):
-        for workers in (1, 2, 3, 8):
-            per = auto(n_blocks, workers)
-            n_chunks = len(parallel.chunk_ranges(n_blocks, per))
-            assert 8 <= per <= 64
-            assert n_chunks >= 4 * workers or per == 8, (n_blocks, workers, per)
+def test_automatic_chunk_plan():
+    plan = parallel.auto_chunk_plan
+    assert plan(313, 2) == [(0, 40)] + [(40 + 39 * i, 79 + 39 * i) for i in range(7)]
+    assert len(plan(15625, 2)) == 246 and len(plan(313, 1)) == 5  # at most 64 blocks
+    assert plan(63, 2) == [(a, a + 9) for a in range(0, 63, 9)][:7]  # 7 chunks of 9 blocks
+    assert plan(5, 8) == [(0, 5)]  # a run smaller than one chunk
+    for n_blocks in range(1, 2000, 7):
+        for workers in range(1, 17):
+            chunks = plan(n_blocks, workers)
+            sizes = [b - a for a, b in chunks]
+            assert chunks[0][0] == 0 and chunks[-1][1] == n_blocks
+            assert all(a1 == b0 for (_, b0), (a1, _) in zip(chunks, chunks[1:]))
+            assert max(sizes) - min(sizes) <= 1 and max(sizes) <= 64
+            assert min(sizes) >= 8 or len(chunks) == 1
+            if 8 * 4 * workers <= n_blocks <= 64 * 4 * workers:
+                assert len(chunks) == 4 * workers, (n_blocks, workers, len(chunks))
+            elif n_blocks > 64 * 4 * workers:  # more chunks, a multiple of the workers
+                assert len(chunks) % workers == 0 and max(sizes) <= 64
+
+
+def test_balanced_ranges():
+    assert parallel.balanced_ranges(10, 3) == [(0, 4), (4, 7), (7, 10)]
+    assert parallel.balanced_ranges(2, 5) == [(0, 1), (1, 2)]
+    assert parallel.balanced_ranges(0, 3) == []
+    with pytest.raises(ParameterError, match="chunks = 0 is invalid"):
+        parallel.balanced_ranges(4, 0)
 
 
 def test_default_chunking_on_dask_is_identical(dask_backend, reference):
     out = _ensemble(backend=dask_backend, blocks_per_chunk=None)
-    assert out.run.n_chunks == 8  # 128 blocks, >= 4 chunks per worker: 16 blocks per chunk
+    assert out.run.n_chunks == 8  # 128 blocks, 4 chunks per worker: 16 blocks per chunk
     _assert_identical(out.statistics, reference)
 
 
@@ -309,11 +324,14 @@ def test_local_cluster_workers_get_the_quiet_settings(dask_backend):
     def settings():
         return {k: dask.config.get(k) for k in parallel.LOCAL_CLUSTER_CONFIG}
 
-    got = dask_backend.client.run(settings)
-    assert len(got) == 2
-    for worker, values in got.items():
-        assert values == parallel.LOCAL_CLUSTER_CONFIG, worker
-    assert dask.config.get("distributed.worker.profile.enabled") is True  # client untouched
+    for restart in (False, True):  # the Nannies give them to the workers they restart too
+        if restart:
+            dask_backend.client.restart()
+            dask_backend.client.wait_for_workers(2, timeout=60)
+        got = dask_backend.client.run(settings)
+        assert len(got) == 2
+        for worker, values in got.items():
+            assert values == parallel.LOCAL_CLUSTER_CONFIG, (restart, worker)
 
 
 def test_a_failing_chunk_raises_in_the_client(dask_backend):

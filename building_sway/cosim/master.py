@@ -27,18 +27,20 @@ as a direct product).
   FMUs are restored and H is halved. After an accepted step, H is doubled (when t is a
   multiple of 2H) if the error predicted for 2H, err * g(H), is at most 1; g(H) =
   2**(order + 1) for a local error ~ H**(order + 1) until a rejection of 2H followed by an
-  accepted H from the same point measures it (g = err(2H) / err(H), at least 2; used for
-  the next 32 accepted steps, then measured again), so that a system whose true order is
-  higher does not retry a too-large step over and over; H never exceeds ``step``, and
-  steps never cross the output grid (multiples of ``step``), where results are recorded.
-  A discard counts as a rejection with g = inf (2H is retried 32 steps later). ``tol``
-  bounds the *local* error of each accepted step, as in ODE solvers; how local errors add
-  up to the global error depends on the system: they are damped away in dissipative
-  systems, and amplified near a resonance (the standard system passing omega_1 = Omega0:
-  there step doubling cannot beat the fixed step, see ``bench/error_control.py`` and
-  BENCHMARKS.md). Step doubling needs deterministic FMUs: with narrow-band sway the
-  BuildingSway FMU draws its noise per step, so one step of H and two of H/2 see
-  different noise.
+  accepted H from the same point measures it (g = err(2H) / err(H), at least 2, infinite
+  when err(H) = 0 or 2H was discarded), so that a system whose true order is higher does
+  not retry a too-large step over and over. A measured g holds for 32 accepted steps; then
+  the assumed one applies again until the next rejection measures it anew. H never
+  exceeds ``step``, and steps never cross the output grid (multiples of ``step``), where
+  results are recorded. A discard counts as a rejection. ``tol`` bounds the *local* error
+  of each accepted step, as in ODE solvers; how local errors add up to the global error
+  depends on the system: they are damped away in dissipative systems, and amplified near
+  a resonance (the standard system passing omega_1 = Omega0: its local coupling error is
+  the same all along the run, so the controller keeps one step and needs more FMU steps
+  than the fixed step of the same accuracy, although a schedule of fewer steps exists;
+  see ``bench/error_control.py`` and BENCHMARKS.md). Step doubling needs deterministic
+  FMUs: with narrow-band sway the BuildingSway FMU draws its noise per step, so one step
+  of H and two of H/2 see different noise.
 
 Rollback needs ``fmi2GetFMUstate``/``fmi2SetFMUstate`` of every FMU: both modes check the
 ``canGetAndSetFMUstate`` capability of each FMU before anything runs and refuse with a

@@ -202,10 +202,11 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                 if err <= 1.0:
                     if not (y @ y <= lim2):
                         check_divergence(coupler, t1, cfg.output_limit)
-                    if rejected is not None and rejected[:2] == (n, 2 * m) and err > 0.0:
+                    if rejected is not None and rejected[:2] == (n, 2 * m):
                         # 2m was just rejected from this very point: the measured growth
                         # of the error replaces the assumed one for this step size
-                        growth[m] = (max(2.0, rejected[2] / err), stats["n_steps"])
+                        g = max(2.0, rejected[2] / err) if err > 0.0 else math.inf
+                        growth[m] = (g, stats["n_steps"])
                     n += m
                     stats["n_steps"] += 1
                     history.append((t, t1 - t))
@@ -214,7 +215,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                     if stats["n_steps"] - since > LEARNED_GROWTH_STEPS:
                         g = assumed
                         del growth[m]
-                    grow = err * g <= 1.0
+                    grow = err * g <= 1.0  # False for 0 * inf (nan) too
                     if n % every == 0 or n == total:
                         recorder.record(t0 + n * tick, y)
                     if bar is not None and n % big == 0:
