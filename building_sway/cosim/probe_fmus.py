@@ -41,6 +41,7 @@ import zipfile
 from pathlib import Path
 
 from ..errors import FMUError
+from ..fmu.native import SHIM_SOURCE_DIR
 
 __all__ = ["build_linear_lag_fmu", "build_probe_fmu", "LINEAR_LAG_VARIABLES"]
 
@@ -189,34 +190,13 @@ def build_linear_lag_fmu(out_path: str | os.PathLike, *, can_get_and_set_state: 
 
 _PROBE_C = r"""
 /* Probe FMU (building_sway.cosim.probe_fmus): FMI 2.0 co-simulation, a first-order lag that
- * can fail on purpose. Self-contained: the FMI 2.0 types are declared here. */
+ * can fail on purpose. Needs only the C library and fmi2_min.h (shipped with it). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Char;
-typedef const fmi2Char *fmi2String;
-typedef char fmi2Byte;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String,
-                                   fmi2String, ...);
-typedef struct {
-    fmi2CallbackLogger logger;
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
+#include "fmi2_min.h" /* the FMI 2.0 types (building_sway/fmu/shim) */
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -516,7 +496,8 @@ def build_probe_fmu(out_path: str | os.PathLike, *, can_get_and_set_state: bool 
         src.write_text(_PROBE_C)
         lib = Path(tmp) / "Probe.so"
         cmd = _c_compiler().split() + [
-            "-shared", "-fPIC", "-O2", "-fvisibility=hidden", f"-DPROBE_GUID=\"{guid}\"",
+            "-shared", "-fPIC", "-O2", "-fvisibility=hidden", f"-I{SHIM_SOURCE_DIR}",
+            f"-DPROBE_GUID=\"{guid}\"",
             f"-DPROBE_CAN_GET_SET={int(can_get_and_set_state)}", str(src), "-o", str(lib), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
@@ -525,4 +506,5 @@ def build_probe_fmu(out_path: str | os.PathLike, *, can_get_and_set_state: bool 
             z.writestr("modelDescription.xml", _PROBE_MD.format(guid=guid, state=state))
             z.write(lib, "binaries/linux64/Probe.so")
             z.writestr("sources/probe.c", _PROBE_C)
+            z.write(SHIM_SOURCE_DIR / "fmi2_min.h", "sources/fmi2_min.h")
     return out_path
