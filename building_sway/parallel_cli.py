@@ -121,16 +121,22 @@ def _add_mc_options(p, samples: int) -> None:
                    "(default: every step)")
 
 
-def print_store_messages(messages) -> None:
-    for m in messages:
+def run_on_backend(args, run):
+    """``run(backend, results, resume)`` on the back-end and with the result directory of
+    the parsed options; on Ctrl-C, say how to continue (the finished chunks are stored);
+    print what the result store found (``.messages`` of the returned run)."""
+    results, resume = results_from_args(args)
+    try:
+        with backend_from_args(args) as backend:  # a local Dask cluster is shut down after
+            out = run(backend, results, resume)
+    except KeyboardInterrupt:
+        if results is not None:
+            print(f"building-sway: note: the finished chunks are stored in {results}; "
+                  f"continue with --resume {results}", file=sys.stderr)
+        raise
+    for m in out.messages:
         print(f"building-sway: note: {m}", file=sys.stderr)
-
-
-def resume_hint(results) -> None:
-    """On Ctrl-C: say how to continue (the finished chunks are stored)."""
-    if results is not None:
-        print(f"building-sway: note: the finished chunks are stored in {results}; continue "
-              f"with --resume {results}", file=sys.stderr)
+    return out
 
 
 # --- commands ---------------------------------------------------------------------------------
@@ -145,17 +151,10 @@ def _cmd_montecarlo(args) -> int:
     settings = _settings(args)
     per = None if args.blocks_per_chunk is None else _int("blocks-per-chunk",
                                                          args.blocks_per_chunk, 1)
-    results, resume = results_from_args(args)
-    try:
-        with backend_from_args(args) as backend:
-            out = montecarlo_ensemble(params, n_samples=n_samples, seed=seed,
-                                      settings=settings, backend=backend, results=results,
-                                      resume=resume, recompute_corrupt=args.recompute_corrupt,
-                                      blocks_per_chunk=per, progress=args.progress)
-    except KeyboardInterrupt:
-        resume_hint(results)
-        raise
-    print_store_messages(out.messages)
+    out = run_on_backend(args, lambda backend, results, resume: montecarlo_ensemble(
+        params, n_samples=n_samples, seed=seed, settings=settings, backend=backend,
+        results=results, resume=resume, recompute_corrupt=args.recompute_corrupt,
+        blocks_per_chunk=per, progress=args.progress))
     st = out.statistics
     if not st.success:
         raise CommandError(st.message)
@@ -193,19 +192,11 @@ def _cmd_sweep(args) -> int:
     settings = _settings(args)
     per = None if args.points_per_chunk is None else _int("points-per-chunk",
                                                          args.points_per_chunk, 1)
-    results, resume = results_from_args(args)
-    try:
-        with backend_from_args(args) as backend:
-            res = run_sweep(base, axes, clearance=clearance, method=args.method,
-                            n_samples=n_samples, seed=seed, settings=settings,
-                            backend=backend, results=results, resume=resume,
-                            points_per_chunk=per, recompute_corrupt=args.recompute_corrupt,
-                            common_random_numbers=args.common_random_numbers,
-                            progress=args.progress)
-    except KeyboardInterrupt:
-        resume_hint(results)
-        raise
-    print_store_messages(res.messages)
+    res = run_on_backend(args, lambda backend, results, resume: run_sweep(
+        base, axes, clearance=clearance, method=args.method, n_samples=n_samples, seed=seed,
+        settings=settings, backend=backend, results=results, resume=resume,
+        points_per_chunk=per, recompute_corrupt=args.recompute_corrupt,
+        common_random_numbers=args.common_random_numbers, progress=args.progress))
     out = Path(args.out)
     table = write_csv(out / "sweep.csv", res.columns)
     from analysis.design_report import plot_sweep

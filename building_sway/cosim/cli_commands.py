@@ -163,8 +163,7 @@ def _cmd_cosim(args) -> int:
 def _cmd_ensemble(args) -> int:
     from ..errors import IntegrationError
     from ..parallel import cosim_ensemble
-    from ..parallel_cli import (backend_from_args, print_store_messages, results_from_args,
-                                resume_hint)
+    from ..parallel_cli import run_on_backend
     from ..results import statistics_columns, write_csv
     from .ensemble import EnsembleConfig
     from .system import load_system
@@ -176,15 +175,9 @@ def _cmd_ensemble(args) -> int:
                          seed_parameter=args.seed_parameter, block_size=args.block_size,
                          parameters=overrides or None,
                          progress=False if args.no_progress else None)
-    results, resume = results_from_args(args)
-    try:
-        with backend_from_args(args) as backend:  # a local Dask cluster is shut down after
-            run = cosim_ensemble(args.system, ens, backend=backend, results=results,
-                                 resume=resume, recompute_corrupt=args.recompute_corrupt)
-    except KeyboardInterrupt:
-        resume_hint(results)
-        raise
-    print_store_messages(run.messages)
+    run = run_on_backend(args, lambda backend, results, resume: cosim_ensemble(
+        args.system, ens, backend=backend, results=results, resume=resume,
+        recompute_corrupt=args.recompute_corrupt))
     stats = run.statistics
     write_csv(args.output, statistics_columns(stats.times, stats.labels, stats.mean,
                                               stats.variance, stats.se_mean,
