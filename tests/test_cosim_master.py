@@ -193,7 +193,8 @@ def test_bad_record_and_override_names(weak_system):
 # --- FMI statuses ---------------------------------------------------------------------------------
 
 def _probe_pair(small_fmus, tmp_path, name="probe", **lag2):
-    src = "resources/Probe.fmu"
+    """The weak pair of two ``small_fmus[name]`` lags, ``lag2`` with these parameters."""
+    src = f"resources/{small_fmus[name].name}"
     comps = [lag_component("lag1", src, a=1.0, k=0.5, x0=1.0),
              lag_component("lag2", src, a=2.0, k=-1.5, **lag2)]
     conns = [("lag2", "y", "lag1", "u"), ("lag1", "y", "lag2", "u")]
@@ -241,12 +242,7 @@ def test_discard_without_rollback_stops(small_fmus, tmp_path):
 def test_discard_is_retried_with_smaller_steps(small_fmus, tmp_path, name):
     """An FMU refusing steps longer than h/4: with rollback each step is redone as 4
     sub-steps, which gives exactly the run with step h/4."""
-    src = f"resources/{small_fmus[name].name}"
-    comps = [lag_component("lag1", src, a=1.0, k=0.5, x0=1.0),
-             lag_component("lag2", src, a=2.0, k=-1.5, max_step=0.025)]
-    conns = [("lag2", "y", "lag1", "u"), ("lag1", "y", "lag2", "u")]
-    path = write_system(tmp_path / "d.ssp", comps, conns, {src: small_fmus[name]})
-    with load_system(path) as system:
+    with _probe_pair(small_fmus, tmp_path, name, max_step=0.025) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, record=REC, rollback=True))
         fine = run_cosim(system, MasterConfig(step=0.025, t_end=1.0, record=REC,
                                               record_every=4))
@@ -262,12 +258,7 @@ def test_error_control_does_not_keep_retrying_a_discarded_step(small_fmus, tmp_p
     until the trial step of H = 0.025 s passes, and a discarded 2H is retried only every 32
     accepted steps (growing after every step would be rejected at every other one). The
     kept half steps give exactly the fixed run at H/2."""
-    src = f"resources/{small_fmus['lag'].name}"
-    comps = [lag_component("lag1", src, a=1.0, k=0.5, x0=1.0),
-             lag_component("lag2", src, a=2.0, k=-1.5, max_step=0.025)]
-    conns = [("lag2", "y", "lag1", "u"), ("lag1", "y", "lag2", "u")]
-    path = write_system(tmp_path / "d.ssp", comps, conns, {src: small_fmus["lag"]})
-    with load_system(path) as system:
+    with _probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=2.0, record=REC,
                                              error_control=1e9))
         fine = run_cosim(system, MasterConfig(step=0.0125, t_end=2.0, record=REC,
