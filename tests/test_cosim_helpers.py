@@ -5,7 +5,8 @@
   into a temporary folder;
 * :func:`real_fmus` -- session fixture: the project's BuildingSway and CableCar FMUs
   (``building_sway.fmu.build_fmus``), built once;
-* :func:`lag_component`, :func:`write_system` -- small SSP systems for the tests.
+* :func:`lag_component`, :func:`write_system` -- small SSP systems for the tests;
+* :func:`probe_pair` -- the weak linear pair of two small FMUs, loaded.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from building_sway.cosim.probe_fmus import build_linear_lag_fmu, build_probe_fmu
+from building_sway.cosim.system import load_system
 from building_sway.cosim.ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec,
                                      ParameterValue, SystemDescription, write_ssp)
 
@@ -82,3 +84,13 @@ def cosim_parser() -> argparse.ArgumentParser:
     sub.required = True
     add_commands(sub)
     return parser
+
+
+def probe_pair(small_fmus, tmp_path, name="probe", **lag2):
+    """The weak pair of two ``small_fmus[name]`` lags, ``lag2`` with these parameters."""
+    src = f"resources/{small_fmus[name].name}"
+    comps = [lag_component("lag1", src, a=1.0, k=0.5, x0=1.0),
+             lag_component("lag2", src, a=2.0, k=-1.5, **lag2)]
+    conns = [("lag2", "y", "lag1", "u"), ("lag1", "y", "lag2", "u")]
+    return load_system(write_system(tmp_path / f"{name}.ssp", comps, conns,
+                                    {src: small_fmus[name]}))

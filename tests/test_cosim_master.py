@@ -20,7 +20,7 @@ from building_sway.cosim.master import Master, MasterConfig, run_cosim
 from building_sway.cosim.system import load_system
 from building_sway.errors import ParameterError
 from building_sway.results import read_csv
-from test_cosim_helpers import lag_component, small_fmus, write_system  # noqa: F401
+from test_cosim_helpers import probe_pair, small_fmus  # noqa: F401
 
 pytestmark = pytest.mark.fmu
 
@@ -192,19 +192,9 @@ def test_bad_record_and_override_names(weak_system):
 
 # --- FMI statuses ---------------------------------------------------------------------------------
 
-def _probe_pair(small_fmus, tmp_path, name="probe", **lag2):
-    """The weak pair of two ``small_fmus[name]`` lags, ``lag2`` with these parameters."""
-    src = f"resources/{small_fmus[name].name}"
-    comps = [lag_component("lag1", src, a=1.0, k=0.5, x0=1.0),
-             lag_component("lag2", src, a=2.0, k=-1.5, **lag2)]
-    conns = [("lag2", "y", "lag1", "u"), ("lag1", "y", "lag2", "u")]
-    return load_system(write_system(tmp_path / f"{name}.ssp", comps, conns,
-                                    {src: small_fmus[name]}))
-
-
 @pytest.mark.parametrize("status, name", [(3, "fmi2Error"), (4, "fmi2Fatal")])
 def test_error_mid_run_stops_with_component_time_and_message(small_fmus, tmp_path, status, name):
-    with _probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=status) as system:
+    with probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=status) as system:
         with Master(system, MasterConfig(step=0.1, t_end=2.0, record=REC)) as master:
             res = master.run()
             assert not res.success
@@ -219,7 +209,7 @@ def test_error_mid_run_stops_with_component_time_and_message(small_fmus, tmp_pat
 
 
 def test_warning_is_logged_and_the_run_goes_on(small_fmus, tmp_path, caplog):
-    with _probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=1) as system:
+    with probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=1) as system:
         with caplog.at_level(logging.WARNING, logger="building_sway.cosim"):
             res = run_cosim(system, MasterConfig(step=0.1, t_end=2.0, record=REC))
     assert res.success, res.message
@@ -230,7 +220,7 @@ def test_warning_is_logged_and_the_run_goes_on(small_fmus, tmp_path, caplog):
 
 
 def test_discard_without_rollback_stops(small_fmus, tmp_path):
-    with _probe_pair(small_fmus, tmp_path, max_step=0.025) as system:
+    with probe_pair(small_fmus, tmp_path, max_step=0.025) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, record=REC))
     assert not res.success
     assert "component 'lag2' returned fmi2Discard in fmi2DoStep at t = 0 s" in res.message
@@ -242,7 +232,7 @@ def test_discard_without_rollback_stops(small_fmus, tmp_path):
 def test_discard_is_retried_with_smaller_steps(small_fmus, tmp_path, name):
     """An FMU refusing steps longer than h/4: with rollback each step is redone as 4
     sub-steps, which gives exactly the run with step h/4."""
-    with _probe_pair(small_fmus, tmp_path, name, max_step=0.025) as system:
+    with probe_pair(small_fmus, tmp_path, name, max_step=0.025) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, record=REC, rollback=True))
         fine = run_cosim(system, MasterConfig(step=0.025, t_end=1.0, record=REC,
                                               record_every=4))
@@ -258,7 +248,7 @@ def test_error_control_does_not_keep_retrying_a_discarded_step(small_fmus, tmp_p
     until the trial step of H = 0.025 s passes, and a discarded 2H is retried only every 32
     accepted steps (growing after every step would be rejected at every other one). The
     kept half steps give exactly the fixed run at H/2."""
-    with _probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
+    with probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=2.0, record=REC,
                                              error_control=1e9))
         fine = run_cosim(system, MasterConfig(step=0.0125, t_end=2.0, record=REC,
@@ -270,7 +260,7 @@ def test_error_control_does_not_keep_retrying_a_discarded_step(small_fmus, tmp_p
 
 
 def test_discard_at_every_step_size_gives_up(small_fmus, tmp_path):
-    with _probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=2) as system:
+    with probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=2) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, record=REC, rollback=True,
                                              max_halvings=4))
     assert not res.success
