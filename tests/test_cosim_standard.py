@@ -156,6 +156,30 @@ def test_error_control_learns_how_the_error_grows_with_the_step(harmonic_ssp):
     assert 0 < ec.n_rejected <= 0.05 * ec.n_steps, (ec.n_rejected, ec.n_steps)
 
 
+def test_global_error_control_beats_the_fixed_step(harmonic_ssp, harmonic_run):
+    """Global error control (h, 2h, 4h chains, Richardson extrapolation) at tol 1e-4 m:
+    within tolerance of the in-process solver, its estimate within 10 % of that error,
+    and more accurate than the fixed 0.01 s run, which takes more than twice its FMU steps
+    -- so the fixed step of the same accuracy needs even more. (The local controller does
+    not beat the fixed step on this system; see the report.)"""
+    params = Parameters().replace(car_mass=550.0)
+    with load_system(harmonic_ssp) as system:
+        res = run_cosim(system, MasterConfig(step=0.08, t_end=T_END, record=("car.q1",),
+                                             error_control=1e-4, error_estimate="global",
+                                             error_order=2))
+    assert res.success, res.message
+    ref = solve_deterministic(params, times=res.times, rtol=1e-11, atol=1e-13).state("q1")
+    err = np.max(np.abs(res.column("car.q1") - ref))
+    assert err <= 1e-4, err
+    assert float(np.max(res.error_estimates["car.q1"])) == pytest.approx(err, rel=0.1)
+    assert 0.9 < res.attempts[-1]["order_ratio"] / 4 < 1.1  # global order 2 measured
+    fixed = harmonic_run.column("car.q1")[::8]  # step 0.01 s on the same 0.08 s grid
+    np.testing.assert_allclose(harmonic_run.times[::8], res.times, rtol=0, atol=1e-12)
+    assert np.max(np.abs(fixed - ref)) > err
+    assert harmonic_run.n_fmu_steps > 2 * res.n_fmu_steps, (harmonic_run.n_fmu_steps,
+                                                            res.n_fmu_steps)
+
+
 # --- command line -----------------------------------------------------------------------------
 
 def _run(argv):
@@ -185,6 +209,16 @@ def test_cli_system_cosim_and_ensemble(tmp_path, capsys):
     s = read_csv(stats)
     assert {"time", "mean_q1", "var_uM", "se_mean_X"} <= set(s)
     assert len(s["time"]) == 41
+
+
+def test_cli_global_error_control(harmonic_ssp, tmp_path, capsys):
+    out = tmp_path / "g.csv"
+    assert _run(["cosim", harmonic_ssp, "--step", "0.08", "--t-end", "8", "--error-control",
+                 "1e-4", "--error-estimate", "global", "--error-order", "2", "--record",
+                 "car.q1", "--output", out, "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "global error control 0.0001: h = 0.04 s after 1 attempt(s)" in printed
+    assert len(read_csv(out)["time"]) == 101
 
 
 def test_cli_errors(tmp_path, real_fmus):

@@ -6,8 +6,8 @@
 [--step S] [--t-end S] --out FILE.ssp``
     Build the FMUs and write the standard system (building -> car) as an SSP archive.
 ``cosim SYSTEM.ssp [--step S] [--t-end S] [--algorithm jacobi|gauss-seidel]
-[--error-control TOL] [--record C.V ...] [--record-every K] [--set C.V=VALUE]
---output FILE.csv``
+[--error-control TOL [--error-estimate local|global] [--error-order P]] [--record C.V ...]
+[--record-every K] [--set C.V=VALUE] --output FILE.csv``
     Run any SSP system of FMI 2.0 co-simulation FMUs; CSV columns ``time`` and
     ``<component>.<variable>`` for every recorded output.
 ``cosim-ensemble SYSTEM.ssp --samples N [--seed K] [--workers K | --scheduler ADDRESS]
@@ -65,8 +65,17 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser("cosim", help="co-simulate an SSP system with the fmpy master")
     _add_run_options(p)
     p.add_argument("--error-control", type=float, metavar="TOL",
-                   help="step doubling with this local error tolerance (needs FMUs that can "
-                        "get and set their state)")
+                   help="step doubling with this error tolerance, in the units of the outputs "
+                        "(needs FMUs that can get and set their state)")
+    p.add_argument("--error-estimate", choices=("local", "global"), default="local",
+                   help="local: bound the error each step adds (step sizes vary along the "
+                        "run); global: run the h, 2h and 4h trajectories side by side, "
+                        "record their Richardson extrapolation and bound its estimated "
+                        "error over the whole run (default local)")
+    p.add_argument("--error-order", type=int, default=1, metavar="P",
+                   help="order p of the coupling, global error ~ h^p (default 1, "
+                        "zero-order hold; 2 for the standard system, whose car takes the "
+                        "jerk)")
     p.add_argument("--record", metavar="C.V", action="append",
                    help="output to record, e.g. car.q1 (repeatable; default: all outputs)")
     p.add_argument("--output", required=True, metavar="FILE.csv")
@@ -145,6 +154,7 @@ def _cmd_cosim(args) -> int:
 
     with load_system(args.system) as system:
         cfg = _master_config(args, system, error_control=args.error_control,
+                             error_estimate=args.error_estimate, error_order=args.error_order,
                              record=tuple(args.record) if args.record else None)
         overrides = _overrides(system, args.set)
         with Master(system, cfg) as master:

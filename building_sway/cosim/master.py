@@ -72,13 +72,16 @@ from ..params import range_error
 from .coupling import Coupler
 from .recorder import Recorder
 from .slave import FMIStatusError, Slave, claim_logger
+from .extrapolation import run_global_error_control
 from .stepping import Stop, check_divergence, run_error_control, run_fixed
 from .system import System, load_system
 
-__all__ = ["ALGORITHMS", "MasterConfig", "CosimResult", "Master", "run_cosim"]
+__all__ = ["ALGORITHMS", "ERROR_ESTIMATES", "MasterConfig", "CosimResult", "Master", "run_cosim"]
 
 #: Coupling algorithms.
 ALGORITHMS = ("jacobi", "gauss-seidel")
+#: What error control bounds: the error each step adds, or the error of the result.
+ERROR_ESTIMATES = ("local", "global")
 
 
 def _positive(name: str, value, unit: str) -> float:
@@ -113,14 +116,20 @@ class MasterConfig:
     algorithm : str
         ``"jacobi"`` or ``"gauss-seidel"``.
     error_control : float or None
-        Absolute tolerance of the step-doubling local error estimate (units of the outputs);
-        None for fixed steps.
+        Absolute tolerance of the error estimate (units of the outputs); None for fixed
+        steps.
+    error_estimate : str
+        ``"local"`` (default): step doubling bounds the error each step adds.
+        ``"global"``: the step-doubled trajectories run on their own, the recorded values
+        are their Richardson extrapolation, and the estimated error of those values over
+        the whole run is bounded (:mod:`building_sway.cosim.extrapolation`).
     error_rtol : float
         Relative part of the tolerance (default 0).
     error_order : int
-        Assumed order p of the local error (H^(p+1)) for increasing the step until the
-        growth of the error with the step is measured (default 1, the order of
-        zero-order-hold coupling).
+        Order p of the coupling: local error ~ H^(p+1), global error ~ h^p (default 1, the
+        order of zero-order-hold coupling; 2 for the standard system, whose car takes the
+        jerk). Local control assumes it for increasing the step until the growth of the
+        error with the step is measured; global control extrapolates with it and checks it.
     max_halvings : int
         Smallest step = step / 2**max_halvings (default 10).
     rollback : bool or None
@@ -145,6 +154,7 @@ class MasterConfig:
     t_start: float = 0.0
     algorithm: str = "jacobi"
     error_control: float | None = None
+    error_estimate: str = "local"
     error_rtol: float = 0.0
     error_order: int = 1
     max_halvings: int = 10
@@ -177,12 +187,18 @@ class MasterConfig:
         if self.error_control is not None:
             set_(self, "error_control", _positive("error_control", self.error_control,
                                                   "(units of the outputs)"))
+        if self.error_estimate not in ERROR_ESTIMATES:
+            raise range_error("error_estimate", self.error_estimate, "-",
+                              "one of " + ", ".join(repr(a) for a in ERROR_ESTIMATES))
         rtol = float(self.error_rtol)
         if not (math.isfinite(rtol) and rtol >= 0):
             raise range_error("error_rtol", self.error_rtol, "-", "[0, inf)")
         set_(self, "error_rtol", rtol)
         set_(self, "error_order", _integer("error_order", self.error_order, 1, 8))
         set_(self, "max_halvings", _integer("max_halvings", self.max_halvings, 0, 30))
+        if self.global_error_control and self.max_halvings < 2:
+            raise range_error("max_halvings", self.max_halvings, "-", "[2, 30] with global "
+                              "error control (chains of h, 2h and 4h <= 2 step)")
         set_(self, "record_every", _integer("record_every", self.record_every, 1, 2**62))
         set_(self, "output_limit", _positive("output_limit", self.output_limit,
                                              "(units of the outputs)"))
@@ -197,6 +213,11 @@ class MasterConfig:
     def n_steps(self) -> int:
         """Communication steps of ``step`` from t_start to t_end."""
         return int(round((self.t_end - self.t_start) / self.step))
+
+    @property
+    def global_error_control(self) -> bool:
+        """Whether the run bounds the global error (``error_estimate = "global"``)."""
+        return self.error_control is not None and self.error_estimate == "global"
 
     @property
     def uses_rollback(self) -> bool:
@@ -239,7 +260,13 @@ class CosimResult:
     config : MasterConfig
     accepted_steps : ndarray, shape (n_steps, 2)
         With error control: start time [s] and size [s] of every accepted step (empty for
-        fixed steps, whose steps are ``config.step``).
+        fixed steps, whose steps are ``config.step``); with global error control the
+        steps h of the kept chain.
+    error_estimates : ndarray, structured
+        With global error control: the estimated error of the recorded (extrapolated)
+        values, fields ``time`` (every 4h) and the recorded outputs; empty otherwise.
+    attempts : tuple of dict
+        With global error control: every attempt's step h [s] and why it was repeated.
     """
 
     data: np.ndarray
@@ -257,6 +284,8 @@ class CosimResult:
     elapsed: float
     config: MasterConfig = field(repr=False)
     accepted_steps: np.ndarray = field(default_factory=lambda: np.empty((0, 2)), repr=False)
+    error_estimates: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
+    attempts: tuple = ()
 
     @property
     def times(self) -> np.ndarray:
@@ -426,9 +455,10 @@ class Master:
             coupler = Coupler(self.slaves, self.system,
                               [(c, v.name) for c, v in self._record_vars], self.order)
             coupler.no_set_prior = 0 if cfg.uses_rollback else 1
-            recorder = Recorder(self.record_names,
-                                [coupler.y_index[(c, v.name)] for c, v in self._record_vars],
-                                cfg.n_steps // cfg.record_every + 2)
+            index = [coupler.y_index[(c, v.name)] for c, v in self._record_vars]
+            recorder = Recorder(self.record_names, index, cfg.n_steps // cfg.record_every + 2)
+            if cfg.global_error_control:
+                stats["estimates"] = Recorder(self.record_names, index, cfg.n_steps + 2)
             fail = coupler.propagate_initial(cfg.t_start, len(self.slaves))
             if fail:
                 raise fail[0].fail(fail[1], fail[2], cfg.t_start)
@@ -440,12 +470,11 @@ class Master:
             check_divergence(coupler, cfg.t_start, cfg.output_limit)
             recorder.record(cfg.t_start, coupler.Y)
             start = _time.perf_counter()
-            loop = run_error_control if cfg.error_control is not None else run_fixed
+            loop = (run_global_error_control if cfg.global_error_control else
+                    run_error_control if cfg.error_control is not None else run_fixed)
             t_reached = loop(coupler, recorder, cfg, stats)
-            message = (f"{stats['n_steps']} steps to t = {t_reached:.9g} s "
-                       f"({cfg.algorithm}" + (f", error control {cfg.error_control:g}, "
-                                              f"{stats['n_rejected']} rejected"
-                                              if cfg.error_control is not None else "") + ")")
+            message = (f"{stats['n_steps']} steps to t = {t_reached:.9g} s ({cfg.algorithm}"
+                       + _control_note(cfg, stats) + ")")
         except Stop as stop:
             success, message = False, str(stop.args[0])
             t_reached = stop.args[1]
@@ -467,9 +496,24 @@ class Master:
             n_fmu_steps=stats["n_fmu_steps"], min_step=stats["min_step"], warnings=warnings,
             order=self.order if cfg.algorithm == "gauss-seidel" else tuple(self.system.components),
             cycles=self.system.cycles, elapsed=elapsed, config=cfg,
-            accepted_steps=np.array(stats["history"], dtype=float).reshape(-1, 2))
+            accepted_steps=np.array(stats["history"], dtype=float).reshape(-1, 2),
+            error_estimates=(stats["estimates"].table() if "estimates" in stats
+                             else np.empty(0)),
+            attempts=tuple(stats.get("attempts", ())))
 
-    # --- helpers -----------------------------------------------------------------------------
+
+def _control_note(cfg: MasterConfig, stats: dict) -> str:
+    if cfg.error_control is None:
+        return ""
+    if not cfg.global_error_control:
+        return f", error control {cfg.error_control:g}, {stats['n_rejected']} rejected"
+    est = stats["estimates"].array[:, 1:]
+    worst = float(np.max(est)) if est.size else 0.0
+    return (f", global error control {cfg.error_control:g}: h = {stats['min_step']:.6g} s "
+            f"after {len(stats['attempts'])} attempt(s), largest estimated error of the "
+            f"recorded outputs {worst:.3g}")
+
+
 def run_cosim(system: System | str, config: MasterConfig, *,
               parameters: Mapping[str, Any] | None = None) -> CosimResult:
     """Run a system once: load it (if a path), run :class:`Master`, free everything.

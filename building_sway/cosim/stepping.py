@@ -52,7 +52,7 @@ def check_divergence(coupler: Coupler, t: float, limit: float) -> None:
     if np.any(bad):
         i = int(np.argmax(bad))
         comp, var = next(k for k, j in coupler.y_index.items() if j == i)
-        raise Stop(f"diverged at t = {t:.9g} s: {comp}.{var} = {y[i]!r} exceeds "
+        raise Stop(f"diverged at t = {t:.9g} s: {comp}.{var} = {float(y[i])!r} exceeds "
                    f"output_limit = {limit:g} (or is not finite)", t)
 
 

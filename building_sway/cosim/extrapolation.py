@@ -1,0 +1,223 @@
+"""Global error control: step doubling on whole trajectories, with Richardson extrapolation.
+
+The local controller of :mod:`building_sway.cosim.stepping` resets its trial step to the
+accepted state every step, so it estimates the error each step *adds*. How those errors
+add up is not in any one step: near a resonance they accumulate coherently, elsewhere they
+cancel. Here the step-doubled solutions are *not* reset. Three chains run side by side on
+the same FMU instances, switched through their saved FMU states (rollback), with
+communication steps h, 2h and 4h on the integer tick grid of the master; each keeps its
+own state and its own outputs y_h, y_2h, y_4h. For a coupling of global order p (the error
+of every output is C(t) h^p + O(h^(p+1)) for a fixed step h) Richardson's extrapolation
+
+    R_h = y_h + (y_h - y_2h) / (2^p - 1)                  (error O(h^(p+1)))
+
+cancels the leading term, and the same with 2h and 4h estimates the error of R_h:
+
+    E_h = |R_h - R_2h| / (2^(p+1) - 1).
+
+The recorded values are R_h (at every output point; the h and 2h chains meet there), the
+error estimates E_h are kept at the 4h points. An attempt runs from t_start to t_end with
+one h; it is accepted when max_t max_i E_h,i / (tol + rtol |R_h,i|) <= 1. Otherwise all
+FMUs are set back to their state at t_start and the run is repeated with h reduced by the
+power of two that the measured estimate predicts (E ~ h^(p+1), aiming at 0.9 tol). The
+first attempt uses h = step / 2 (step / 4 when t_end - t_start is not a multiple of
+2 step).
+
+The expansion in h is checked, not assumed: the largest |y_2h - y_4h| over the run must be
+2^p times the largest |y_h - y_2h| (within 2^(+-0.35)) wherever the unextrapolated error
+exceeds the tolerance. When it is not, the steps are too large for the asymptotic regime
+(the step is halved and the attempt repeated) or ``error_order`` is not the coupling's
+order: two attempts measuring the same other order stop the run with that order in the
+message. A discarded step or a diverging 2h or 4h chain also halves h; a diverging h
+chain stops the run (its result would diverge too).
+
+Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
+three FMU-state saves and restores per 4h (measured in ``bench/error_control.py``). It pays
+where the fixed-step error is smooth in h and its size over the run is set by how errors
+accumulate (the standard system passing its resonance); the local controller pays where
+the needed step varies along the run (a fast transient). Both need deterministic FMUs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .coupling import Coupler
+from .recorder import Recorder
+from .stepping import Stop, _fail, check_divergence, progress_bar, squared_limit
+
+__all__ = ["run_global_error_control", "ORDER_BAND", "TARGET"]
+
+ORDER_BAND = 0.35  # accepted |log2(max|y_2h - y_4h| / max|y_h - y_2h|) - p|
+TARGET = 0.9  # a repeated attempt aims at this fraction of the tolerance
+
+
+class _Failed(Exception):
+    """Ends one attempt early (a discard, or a diverging 2h/4h chain): halve h."""
+
+
+def _first_step(total: int, big: int) -> int:
+    """Fine step h of the first attempt, in ticks (4h divides the run, 2h the step)."""
+    return big // 2 if total % (2 * big) == 0 else big // 4
+
+
+def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) -> float:
+    """Attempts of three chains h, 2h, 4h (module docstring) until the estimated global
+    error of the extrapolated result is within tolerance; returns t_end. ``stats`` gets
+    n_steps (kept steps h), n_rejected (failed attempts), n_fmu_steps (all of them),
+    min_step (h), history (the kept steps), attempts and the estimate recorder's rows."""
+    big = 1 << cfg.max_halvings
+    tick = cfg.step / big
+    total = cfg.n_steps * big
+    p = cfg.error_order
+    m = _first_step(total, big)
+    start = coupler.save(cfg.t_start)
+    t0_row = coupler.Y.copy()
+    attempts = stats.setdefault("attempts", [])
+    measured_order = None
+    try:
+        while True:
+            if m < 1:
+                raise Stop(f"global error control: the step cannot be halved below "
+                           f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
+                           + attempts[-1]["why"], cfg.t_start)
+            recorder.clear()
+            recorder.record(cfg.t_start, t0_row)
+            estimates = stats["estimates"]
+            estimates.clear()
+            try:
+                worst, orders = _attempt(coupler, recorder, estimates, cfg, stats, start, m)
+            except _Failed as why:
+                attempts.append({"step_s": m * tick, "why": str(why.args[0])})
+                coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
+                                        f"{why.args[0]}; h halved")
+                stats["n_rejected"] += 1
+                m //= 2
+                coupler.restore(start, cfg.t_start)
+                continue
+            raw, ratio = orders
+            record = {"step_s": m * tick, "max_error_over_tolerance": worst,
+                      "order_ratio": ratio}
+            attempts.append(record)
+            if raw > 1.0 and not (abs(math.log2(ratio) - p) <= ORDER_BAND if ratio > 0
+                                  else False):
+                p_hat = math.log2(ratio) if ratio > 0 else -math.inf
+                if measured_order is not None and abs(p_hat - measured_order) < 0.2:
+                    raise Stop(
+                        f"global error control: the error does not behave as h^{p} "
+                        f"(error_order = {p}): max|y_2h - y_4h| / max|y_h - y_2h| = "
+                        f"{ratio:.4g} at h = {2 * m * tick:.6g} s and {m * tick:.6g} s, "
+                        f"order {p_hat:.2f}; set error_order = {max(1, round(p_hat))}",
+                        cfg.t_start)
+                measured_order = p_hat
+                record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
+                                 f"2^{p} (order {p_hat:.2f}): not yet asymptotic")
+                jump = 1
+            elif worst > 1.0:
+                record["why"] = f"estimated error {worst:.3g} times the tolerance"
+                jump = max(1, math.ceil(math.log2((worst / TARGET) ** (1.0 / (p + 1)))))
+            else:
+                stats["min_step"] = m * tick
+                return cfg.t_start + total * tick
+            coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
+                                    f"{record['why']}; repeated with h / {2 ** jump}")
+            stats["n_rejected"] += 1
+            m >>= jump
+            coupler.restore(start, cfg.t_start)
+    finally:
+        coupler.discard(start)
+
+
+def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, stats, start,
+             m: int):
+    """One run t_start -> t_end with the chains h = m ticks, 2h, 4h; returns the largest
+    error over tolerance and (largest unextrapolated error over tolerance, order ratio)."""
+    t0, big = cfg.t_start, 1 << cfg.max_halvings
+    tick = cfg.step / big
+    total = cfg.n_steps * big
+    every = big * cfg.record_every
+    step = coupler.jacobi_stepper() if cfg.algorithm == "jacobi" else \
+        coupler.gauss_seidel_stepper()
+    y = coupler.Y
+    n_comp = len(coupler.slaves)
+    lim2 = squared_limit(cfg.output_limit)
+    tol, rtol = cfg.error_control, cfg.error_rtol
+    p = cfg.error_order
+    r1, r2 = 2.0 ** p - 1.0, 2.0 ** (p + 1) - 1.0
+    period = 4 * m
+    states = [None, None, None]  # saved state of each chain at tick n (None: at start)
+    loaded = 0  # the chain whose state the FMUs hold (all equal at the start)
+    ends = np.empty((3, y.size))  # outputs of the chains at n + 4m
+    mids = np.empty((2, y.size))  # chains h and 2h at n + 2m
+    worst = max01 = max12 = 0.0
+    history = stats["history"]
+    history.clear()
+    bar = progress_bar(cfg.progress, total // period)
+    try:
+        for n in range(0, total, period):
+            # the chain the FMUs hold goes first and the last one stays loaded: two saves
+            # and two restores per period
+            order = (loaded, *(L for L in range(3) if L != loaded))
+            for i, level in enumerate(order):
+                if i:
+                    coupler.restore(states[level] if states[level] is not None else start,
+                                    t0 + n * tick)
+                size = m << level
+                for j in range(4 >> level):
+                    a = n + j * size
+                    fail = step(t0 + a * tick, size * tick)
+                    stats["n_fmu_steps"] += n_comp
+                    if fail:
+                        if fail[2] != 2:  # error, fatal, pending: no retry
+                            raise _fail(fail, t0 + a * tick)
+                        raise _Failed(f"{fail[0].name}: fmi2Discard at t = "
+                                      f"{t0 + a * tick:.9g} s (step {size * tick:.6g} s)")
+                    if not (y @ y <= lim2):
+                        try:
+                            check_divergence(coupler, t0 + (a + size) * tick,
+                                             cfg.output_limit)
+                        except Stop as stop:
+                            if level == 0:
+                                raise
+                            raise _Failed(f"the {2 ** level}h chain: {stop.args[0]}") from None
+                    if level < 2 and j == (1 >> level):  # at n + 2m
+                        mids[level] = y
+                ends[level] = y
+                if states[level] is not None:
+                    coupler.discard(states[level])
+                    states[level] = None
+                if i < 2 and n + period < total:
+                    states[level] = coupler.save(t0 + (n + period) * tick)
+            loaded = order[-1]
+            y0, y1, y2 = ends
+            d01, d12 = y0 - y1, y1 - y2
+            r_h = y0 + d01 / r1
+            with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+                scale = 1.0 / (tol + rtol * np.abs(r_h))
+                est = np.abs(r_h - (y1 + d12 / r1)) / r2
+                err = float(np.max(est * scale))
+                max01 = max(max01, float(np.max(np.abs(d01) * scale)))
+                max12 = max(max12, float(np.max(np.abs(d12) * scale)))
+            if not math.isfinite(err):
+                raise _Failed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
+            worst = max(worst, err)
+            estimates.record(t0 + (n + period) * tick, est)
+            for k in range(4):
+                history.append((t0 + (n + k * m) * tick, m * tick))
+            if (n + 2 * m) % every == 0:
+                recorder.record(t0 + (n + 2 * m) * tick, mids[0] + (mids[0] - mids[1]) / r1)
+            if (n + period) % every == 0:
+                recorder.record(t0 + (n + period) * tick, r_h)
+            if bar is not None:
+                bar.update(1)
+        stats["n_steps"] = total // m
+        ratio = max12 / max01 if max01 > 0 else 0.0
+        return worst, (max01 / r1, ratio)
+    finally:
+        for s in states:
+            if s is not None:
+                coupler.discard(s)
+        if bar is not None:
+            bar.close()

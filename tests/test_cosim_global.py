@@ -1,0 +1,154 @@
+"""Global error control (building_sway.cosim.extrapolation) on the linear test pair, whose
+zero-order-hold co-simulation is a closed-form recursion for every step: the master's
+extrapolated values and error estimates must equal Richardson's formulas applied to those
+recursions, meet a tolerance on the exact continuous solution, and react to a wrong order,
+discards, diverging chains and FMU errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from building_sway.cosim.linear_pair import LinearPair, write_pair_system
+from building_sway.cosim.master import MasterConfig, run_cosim
+from building_sway.cosim.system import load_system
+from building_sway.errors import ParameterError
+from test_cosim_helpers import probe_pair, small_fmus  # noqa: F401
+
+pytestmark = pytest.mark.fmu
+
+WEAK = LinearPair(a1=1.0, k1=0.5, a2=2.0, k2=-1.5)
+STRONG = LinearPair(a1=1.0, k1=10.0, a2=1.0, k2=-10.0)
+Z0 = (1.0, -0.5)
+REC = ("lag1.y", "lag2.y")
+
+
+@pytest.fixture(scope="module")
+def weak_lags(small_fmus, tmp_path_factory):
+    path = write_pair_system(tmp_path_factory.mktemp("global") / "weak.ssp", small_fmus["lag"],
+                             WEAK, x0=Z0)
+    with load_system(path) as system:
+        yield system
+
+
+def _global(step, t_end, tol, **kw):
+    return MasterConfig(step=step, t_end=t_end, record=REC, error_control=tol,
+                        error_estimate="global", **kw)
+
+
+def _richardson(pair, z0, h, n, p=1):
+    """R_h on the grid of 2h, from the closed-form recursions at h and 2h."""
+    fine = pair.recursion(z0, h, n)[::2]
+    mid = pair.recursion(z0, 2 * h, n // 2)
+    return fine + (fine - mid) / (2 ** p - 1)
+
+
+def _exact(pair, z0, times):
+    return np.array([scipy.linalg.expm(pair.continuous_matrix * t) @ z0 for t in times])
+
+
+def test_values_and_estimates_are_richardsons_formulas(weak_lags):
+    """A tolerance every attempt meets: one attempt with h = step / 2; the recorded values
+    are R_h = y_h + (y_h - y_2h) and the estimates |R_h - R_2h| / 3 (order 1), both from
+    the closed-form recursions; FMU steps: h, 2h and 4h chains of both FMUs."""
+    step, t_end = 0.1, 8.0
+    res = run_cosim(weak_lags, _global(step, t_end, 1e9))
+    assert res.success, res.message
+    h, n = step / 2, round(t_end / (step / 2))
+    assert [a["step_s"] for a in res.attempts] == [h] and res.n_rejected == 0
+    np.testing.assert_allclose(res.times, np.arange(n // 2 + 1) * step, rtol=0, atol=1e-14)
+    r_h = _richardson(WEAK, Z0, h, n)
+    np.testing.assert_allclose(res.values(), r_h, rtol=1e-13, atol=1e-15)
+    r_2h = _richardson(WEAK, Z0, 2 * h, n // 2)
+    est = np.abs(r_h[::2] - r_2h) / 3
+    got = res.error_estimates
+    np.testing.assert_allclose(got["time"], np.arange(1, n // 4 + 1) * 4 * h, rtol=0,
+                               atol=1e-14)
+    np.testing.assert_allclose(np.column_stack([got[c] for c in REC]), est[1:], rtol=1e-8,
+                               atol=1e-15)
+    assert res.n_fmu_steps == 2 * (n + n // 2 + n // 4)
+    assert res.n_steps == n and res.min_step == pytest.approx(h, rel=1e-12)
+
+
+def test_reaches_the_tolerance_with_fewer_steps_than_the_fixed_step(weak_lags):
+    """Against the exact continuous solution: the repeated attempts end within tolerance,
+    the estimate is within 10 % of the true error of the extrapolated values, and the
+    fixed step of the same accuracy (closed form) needs more FMU steps than all attempts
+    together."""
+    step, t_end, tol = 0.1, 10.0, 1e-6
+    res = run_cosim(weak_lags, _global(step, t_end, tol))
+    assert res.success, res.message
+    assert len(res.attempts) >= 2 and res.n_rejected == len(res.attempts) - 1
+    assert "times the tolerance" in res.attempts[0]["why"]
+    assert any("repeated with h / " in w for w in res.warnings)
+    exact = _exact(WEAK, Z0, res.times)
+    true_err = np.max(np.abs(res.values() - exact))
+    est = max(np.max(res.error_estimates[c]) for c in REC)
+    assert true_err <= tol, true_err
+    assert est == pytest.approx(true_err, rel=0.1)
+    for j in range(24):
+        h = step / 2 ** j
+        n = round(t_end / h)
+        if np.max(np.abs(WEAK.recursion(Z0, h, n)[:: 2 ** j] - exact)) <= true_err:
+            break
+    assert res.n_fmu_steps < 2 * n / 3, (res.n_fmu_steps, 2 * n)
+
+
+def test_a_wrong_order_is_measured_and_named(weak_lags):
+    """error_order = 2 for a zero-order-hold pair (order 1): the differences of the chains
+    shrink by 2, not 4, with h; after a repeat at h / 2 measuring the same, the run stops
+    naming the measured order."""
+    res = run_cosim(weak_lags, _global(0.1, 10.0, 1e-6, error_order=2))
+    assert not res.success
+    assert "the error does not behave as h^2 (error_order = 2)" in res.message
+    assert "order 1.0" in res.message and "set error_order = 1" in res.message
+    assert len(res.attempts) == 2 and "not yet asymptotic" in res.attempts[0]["why"]
+
+
+def test_discarded_steps_halve_h(small_fmus, tmp_path):
+    """lag2 refuses steps over 0.025 s: the attempts at h = 0.05, 0.025, 0.0125 s fail (a
+    chain of 4h > 0.025 s) and h = 0.00625 s gives Richardson's values of that step."""
+    with probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
+        res = run_cosim(system, _global(0.1, 1.0, 1e9))
+    assert res.success, res.message
+    assert [a["step_s"] for a in res.attempts] == pytest.approx([0.05, 0.025, 0.0125, 0.00625])
+    assert all("fmi2Discard" in a["why"] for a in res.attempts[:3])
+    pair = LinearPair(a1=1.0, k1=0.5, a2=2.0, k2=-1.5)
+    ref = _richardson(pair, (1.0, 0.0), 0.00625, 160)[::8]
+    np.testing.assert_allclose(res.values(), ref, rtol=1e-13, atol=1e-15)
+
+
+def test_diverging_coarse_chains_refine_until_stable(small_fmus, tmp_path):
+    """Jacobi on the strong pair is stable only for h < 0.0200007 s: the 2h and 4h chains
+    diverge first and h is halved until all three are stable; the result then meets the
+    tolerance on the exact solution."""
+    path = write_pair_system(tmp_path / "strong.ssp", small_fmus["lag"], STRONG, x0=(1.0, 0.0))
+    with load_system(path) as system:
+        res = run_cosim(system, _global(0.2, 10.0, 1e-4, output_limit=1e3))
+    assert res.success, res.message
+    assert any("h chain: diverged at t = " in a.get("why", "") for a in res.attempts)
+    assert 4 * res.min_step < STRONG.largest_stable_step()
+    true_err = np.max(np.abs(res.values() - _exact(STRONG, (1.0, 0.0), res.times)))
+    assert true_err <= 1e-4, true_err
+
+
+def test_fmu_error_stops_the_run(small_fmus, tmp_path):
+    """fmi2Error in the 2h chain's step [0.5, 0.6] s: the run stops naming it; the values
+    recorded are those of the periods of 4h = 0.2 s completed by all chains."""
+    with probe_pair(small_fmus, tmp_path, fail_time=0.55, fail_status=3) as system:
+        res = run_cosim(system, _global(0.1, 2.0, 1e-3))
+    assert not res.success
+    assert "component 'lag2' returned fmi2Error in fmi2DoStep at t = 0.5 s" in res.message
+    assert "failing on purpose" in res.message
+    assert res.times[-1] == pytest.approx(0.4, abs=1e-15)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(error_estimate="adjoint"), "error_estimate = 'adjoint' is invalid"),
+    (dict(max_halvings=1), r"max_halvings = 1 is invalid.*\[2, 30\] with global error control"),
+])
+def test_config_validation(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        MasterConfig(step=0.1, t_end=1.0, error_control=1e-3,
+                     **{"error_estimate": "global", **kwargs})
