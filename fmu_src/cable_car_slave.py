@@ -230,6 +230,11 @@ class CableCar(SlaveBase):
         segments = self._profile.segments
         self._breakpoints = self._profile.breakpoints
         self._segment_starts = [float(sg.t_start) for sg in segments]
+        self._configured_for = self._configuration_key()
+
+    def _configuration_key(self) -> tuple:
+        values = self._values
+        return tuple(values[name] for name in PARAMETER_NAMES) + (values["max_substep"],)
 
     def _initialize(self) -> None:
         self._configure()
@@ -289,7 +294,10 @@ class CableCar(SlaveBase):
         return {"x": list(self._x)}
 
     def _restore_model_state(self, data: dict) -> None:
-        self._configure()
+        # rebuilding the parameters costs ~0.4 ms; a state of the same configuration (the
+        # master's rollback) keeps the derived objects
+        if getattr(self, "_configured_for", None) != self._configuration_key():
+            self._configure()
         x = [float(v) for v in data["x"]]
         if len(x) != model.mechanical_size(self._n):
             raise ValueError("the FMU state's mechanical state has the wrong length")

@@ -148,7 +148,16 @@ def test_rollback_replay_is_bit_identical(fmus, name):
     else:
         replay = _step_sway(other, 40, 0.02, t0=t0)
     np.testing.assert_array_equal(replay, first)
-    for i in (inst, other):
+    instances = [inst, other]
+    if name == "CableCar":
+        # into an instance configured otherwise: the state's parameters take over (the
+        # cached configuration of a rollback must not survive a different one)
+        heavier = Instance(fmus[name], "heavier")
+        heavier.initialize(car_mass=900.0)
+        heavier.slave.setFMUstate(heavier.slave.deSerializeFMUstate(data))
+        np.testing.assert_array_equal(_drive_car(heavier, 40, 0.02, t0=t0), first)
+        instances.append(heavier)
+    for i in instances:
         i.free()
 
 
