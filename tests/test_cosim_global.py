@@ -87,11 +87,7 @@ def test_reaches_the_tolerance_with_fewer_steps_than_the_fixed_step(weak_lags):
     est = max(np.max(res.error_estimates[c]) for c in REC)
     assert true_err <= tol, true_err
     assert est == pytest.approx(true_err, rel=0.1)
-    for j in range(24):
-        h = step / 2 ** j
-        n = round(t_end / h)
-        if np.max(np.abs(WEAK.recursion(Z0, h, n)[:: 2 ** j] - exact)) <= true_err:
-            break
+    h, n = WEAK.coarsest_step_within(Z0, exact, step, true_err)
     assert res.n_fmu_steps < 2 * n / 3, (res.n_fmu_steps, 2 * n)
 
 

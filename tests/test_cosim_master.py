@@ -301,11 +301,6 @@ def test_error_control_reaches_tolerance_with_fewer_steps(small_fmus, tmp_path):
     assert res.n_rejected > 0
     assert res.accepted_steps[:, 1].min() < 0.01 < res.accepted_steps[:, 1].max()
     # the coarsest fixed step h = out / 2^j reaching the same accuracy (closed form)
-    for j in range(20):
-        h = out / 2 ** j
-        n = round(t_end / h)
-        fixed = pair.recursion(z0, h, n)[:: 2 ** j]
-        if np.max(np.abs(fixed - exact)) <= achieved:
-            break
+    h, n = pair.coarsest_step_within(z0, exact, out, achieved)
     per_fmu = res.n_fmu_steps / 2
     assert per_fmu < n / 5, (per_fmu, n)  # more than five times fewer FMU steps

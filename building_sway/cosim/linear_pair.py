@@ -120,6 +120,21 @@ class LinearPair:
             out[k + 1] = x1, x2
         return out
 
+    def coarsest_step_within(self, z0, exact: np.ndarray, out: float, accuracy: float,
+                             algorithm: str = "jacobi", *, max_halvings: int = 24
+                             ) -> tuple[float, int]:
+        """The coarsest fixed step h = out / 2^j whose co-simulation (:meth:`recursion`)
+        is within ``accuracy`` of ``exact`` (shape ``(n_out + 1, 2)``, on the grid of
+        ``out``) at every output point; returns ``(h, steps from 0 to the end)``.
+        ``ValueError`` if even out / 2^max_halvings is not."""
+        n_out = len(exact) - 1
+        for j in range(max_halvings + 1):
+            h, n = out / 2 ** j, n_out * 2 ** j
+            if np.max(np.abs(self.recursion(z0, h, n, algorithm)[:: 2 ** j] - exact)) <= accuracy:
+                return h, n
+        raise ValueError(f"accuracy = {accuracy!r} is invalid: not reached by any fixed step "
+                         f"down to out / 2^{max_halvings} = {out / 2 ** max_halvings:.3g} s")
+
     def largest_stable_step(self, algorithm: str = "jacobi", *, h_max: float = 1e3,
                             rtol: float = 1e-10) -> float:
         """The smallest h > 0 with rho(M(h)) = 1: the scheme is stable for all smaller steps.
