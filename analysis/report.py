@@ -350,6 +350,16 @@ def _cosim_section(params: Parameters, out: Path, det, *, quick: bool):
         ref = solve_deterministic(params, times=res.times)
         rows.append((step, res, float(np.max(np.abs(res.values()[:, 0] - ref.state("q1"))))))
     step, res, err = rows[-1]
+    tol = 1e-4  # m; global error control from the output step 0.08 s
+    glob = run_cosim(ssp, MasterConfig(step=0.08, t_end=t_end, record=("car.q1",),
+                                       error_control=tol, error_estimate="global",
+                                       error_order=2))
+    if not glob.success:
+        raise RuntimeError(f"co-simulation failed: {glob.message}")
+    g_ref = solve_deterministic(params, times=glob.times).state("q1")
+    g_err = float(np.max(np.abs(glob.column("car.q1") - g_ref)))
+    g_est = float(np.max(glob.error_estimates["car.q1"]))
+    fixed_at_grid = float(np.max(np.abs(res.values()[::8, 0] - g_ref)))  # 0.01 s run
     fig, ax = plots.figure(1, 1)
     ax.plot(det.times, det.state("q1"), color="k", lw=0.8, label="in-process solver")
     ax.plot(res.times, res.values()[:, 0], color="C1", lw=0.8, ls="--",
@@ -371,11 +381,23 @@ def _cosim_section(params: Parameters, out: Path, det, *, quick: bool):
             "velocity, acceleration and jerk connected) over 0-" + f"{t_end:g} s.\n\n"
             "| communication step | max abs error of q1 vs the in-process solver |\n|---|---|\n"
             + table + f"\n\nObserved order {order:.2f} (second order with the jerk "
-            "connected).\n\n![co-simulation](cosim_standard_system.png)")
+            "connected).\n\nGlobal error control (`--error-control 1e-4 --error-estimate "
+            "global --error-order 2 --step 0.08`: the h, 2h and 4h trajectories side by side, "
+            f"Richardson-extrapolated) chose h = {glob.min_step:g} s in "
+            f"{len(glob.attempts)} attempt(s): error {g_err:.3g} m (its own estimate "
+            f"{g_est:.3g} m) on the 0.08 s grid with {glob.n_fmu_steps} FMU steps, where the "
+            f"fixed 0.01 s run has {fixed_at_grid:.3g} m with {res.n_fmu_steps}."
+            "\n\n![co-simulation](cosim_standard_system.png)")
     claim = Claim("FMUs (not in the paper)", "the FMUs co-simulated reproduce the in-process "
                   "deterministic response", f"max error on q1 at step 0.01 s: {err:.2g} m over "
                   f"0-{t_end:g} s; order {order:.2f}", err < 1e-4)
-    return text, [claim]
+    beats = Claim("Master (not in the paper)", "error control reaches a requested tolerance "
+                  "with fewer FMU steps than the fixed step needing the same accuracy",
+                  f"global error control at {tol:g} m: {g_err:.2g} m with {glob.n_fmu_steps} "
+                  f"FMU steps; the fixed 0.01 s step: {fixed_at_grid:.2g} m with "
+                  f"{res.n_fmu_steps}", g_err <= tol and g_err < fixed_at_grid
+                  and glob.n_fmu_steps < res.n_fmu_steps)
+    return text, [claim, beats]
 
 
 def _linear_section(params: Parameters, out: Path, *, dt: float) -> str:

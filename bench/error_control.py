@@ -1,11 +1,11 @@
-"""Step-doubling error control against fixed steps (issue #5); prints one JSON object.
+"""Error control (local and global) against fixed steps (issue #5); prints one JSON object.
 
 Case: the harmonic standard system (BuildingSway -> CableCar, N = 1, the paper's
 parameters), t in [0, 60] s, Jacobi; accuracy = max |q1 - q1_ref| on the 0.08 s output grid,
 q1_ref from the in-process deterministic solver (DOP853, rtol 1e-10). Work = FMU steps
 (``fmi2DoStep`` calls of both FMUs, every trial and rejected step included).
 
-1. ``fixed``: steps 0.04 ... 0.005 s; the error is fitted as C h^p (p from the two finest
+1. ``fixed``: steps 0.04 ... 0.0025 s; the error is fitted as C h^p (p from the two finest
    steps) to give the fixed step, and its FMU steps, for any accuracy.
 2. ``error_control``: step doubling (``MasterConfig.error_control = tol``, largest step
    0.08 s) for several tolerances, each with the FMU steps the fixed step of the same
@@ -21,10 +21,17 @@ q1_ref from the in-process deterministic solver (DOP853, rtol 1e-10). Work = FMU
    divisors of the output interval, are then run for real, and its measured steps are
    compared with the fixed step of the same measured error. This is the best over steps
    constant on 4 s windows within the first-order model, not a proof over all schedules.
-4. ``verdict``: step doubling takes, for every accepted step H, one step of H and two of H/2
-   per FMU and keeps the halves: at least 1.5 times the FMU steps of running the kept
-   steps directly, before any rejection, even if it chose the best schedule.
-5. ``linear_pair``: for contrast, a case where it does win (the test
+4. ``global_error_control``: ``error_estimate="global"`` (error_order 2) for several
+   tolerances: the h, 2h and 4h trajectories side by side, Richardson-extrapolated values,
+   repeated attempts with the predicted step until the estimated error of the whole run is
+   within tolerance. Its error, estimate, FMU steps of all attempts, the fixed step's FMU
+   steps for the same error and for the requested tolerance, and its wall time per FMU
+   step over the fixed runs' (the cost of the FMU-state saves and restores).
+5. ``verdict``: local step doubling takes, for every accepted step H, one step of H and two
+   of H/2 per FMU and keeps the halves: at least 1.5 times the FMU steps of running the
+   kept steps directly, before any rejection, even if it chose the best schedule; the
+   ratios of both controllers to the fixed step.
+6. ``linear_pair``: for contrast, a case where it does win (the test
    ``test_error_control_reaches_tolerance_with_fewer_steps``: a fast transient, then slow
    decay; the fixed step's error from the closed-form recursion).
 
@@ -136,10 +143,11 @@ def main() -> dict:
                 return float(np.max(np.abs(res.column("car.q1") - ref)))
 
             fixed = []
-            for h in (0.04, 0.02, 0.01, 0.005):
+            for h in (0.04, 0.02, 0.01, 0.005, 0.0025):
                 r = run_cosim(system, MasterConfig(step=h, t_end=T_END, record=("car.q1",),
                                                    record_every=round(GRID / h)))
-                fixed.append({"step_s": h, "error_m": error(r), "fmu_steps": r.n_fmu_steps})
+                fixed.append({"step_s": h, "error_m": error(r), "fmu_steps": r.n_fmu_steps,
+                              "elapsed_s": r.elapsed})
             (h1, e1), (h2, e2) = [(f["step_s"], f["error_m"]) for f in fixed[-2:]]
             p = float(np.log(e1 / e2) / np.log(h1 / h2))
             c = e2 / h2 ** p
@@ -161,6 +169,29 @@ def main() -> dict:
                            "fixed_fmu_steps_same_error": fixed_fmu_steps(e),
                            "ratio_to_fixed": r.n_fmu_steps / fixed_fmu_steps(e)})
             report["error_control"] = ec
+            fixed_per_step = float(np.median([f["elapsed_s"] / f["fmu_steps"] for f in fixed]))
+
+            gl = []
+            for tol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
+                r = run_cosim(system, MasterConfig(step=GRID, t_end=T_END, record=("car.q1",),
+                                                   error_control=tol, error_estimate="global",
+                                                   error_order=2))
+                e = error(r)
+                gl.append({"tol": tol, "error_m": e,
+                           "estimate_m": float(np.max(r.error_estimates["car.q1"])),
+                           "attempts_h_s": [a["step_s"] for a in r.attempts],
+                           "order_ratios": [a.get("order_ratio") for a in r.attempts],
+                           "fmu_steps": r.n_fmu_steps,
+                           "fixed_fmu_steps_same_error": fixed_fmu_steps(e),
+                           "ratio_to_fixed": r.n_fmu_steps / fixed_fmu_steps(e),
+                           "fixed_fmu_steps_at_tol": fixed_fmu_steps(tol),
+                           "ratio_to_fixed_at_tol": r.n_fmu_steps / fixed_fmu_steps(tol),
+                           "elapsed_s": r.elapsed,
+                           "time_per_fmu_step_over_fixed": r.elapsed / r.n_fmu_steps
+                           / fixed_per_step,
+                           "wall_time_ratio_to_fixed_same_error": r.elapsed / (
+                               fixed_per_step * fixed_fmu_steps(e))})
+            report["global_error_control"] = gl
 
             n_win = round(T_END / WINDOW)
             signals = {}
@@ -200,8 +231,11 @@ def main() -> dict:
     report["verdict"] = {
         "step_doubling_fmu_steps_per_kept_step": 1.5,
         "best_schedule_ratio": best,
-        "doubling_with_best_schedule_ratio_to_fixed": 1.5 * best,
-        "could_beat_fixed": bool(1.5 * best < 1.0),
+        "local_doubling_with_best_schedule_ratio_to_fixed": 1.5 * best,
+        "local_ratio_to_fixed": [o["ratio_to_fixed"] for o in ec],
+        "global_ratio_to_fixed": [o["ratio_to_fixed"] for o in gl],
+        "global_ratio_to_fixed_at_tol": [o["ratio_to_fixed_at_tol"] for o in gl],
+        "global_within_tol": all(o["error_m"] <= o["tol"] for o in gl),
     }
 
     # contrast: the linear pair of the tests, where error control wins
@@ -218,11 +252,7 @@ def main() -> dict:
                                                max_halvings=12))
     exact = np.array([scipy.linalg.expm(pair.continuous_matrix * t) @ z0 for t in r.times])
     achieved = float(np.max(np.abs(r.values() - exact)))
-    for j in range(20):
-        h = out / 2 ** j
-        n = round(t_end / h)
-        if np.max(np.abs(pair.recursion(z0, h, n)[:: 2 ** j] - exact)) <= achieved:
-            break
+    h, n = pair.coarsest_step_within(z0, exact, out, achieved)
     report["linear_pair"] = {"error": achieved, "error_control_fmu_steps": r.n_fmu_steps,
                              "fixed_step_s": h, "fixed_fmu_steps": 2 * n,
                              "ratio_to_fixed": r.n_fmu_steps / (2 * n)}

@@ -37,10 +37,10 @@ def _global(step, t_end, tol, **kw):
                         error_estimate="global", **kw)
 
 
-def _richardson(pair, z0, h, n, p=1):
+def _richardson(pair, z0, h, n, p=1, algorithm="jacobi", t_start=0.0):
     """R_h on the grid of 2h, from the closed-form recursions at h and 2h."""
-    fine = pair.recursion(z0, h, n)[::2]
-    mid = pair.recursion(z0, 2 * h, n // 2)
+    fine = pair.recursion(z0, h, n, algorithm, t_start=t_start)[::2]
+    mid = pair.recursion(z0, 2 * h, n // 2, algorithm, t_start=t_start)
     return fine + (fine - mid) / (2 ** p - 1)
 
 
@@ -48,27 +48,34 @@ def _exact(pair, z0, times):
     return np.array([scipy.linalg.expm(pair.continuous_matrix * t) @ z0 for t in times])
 
 
-def test_values_and_estimates_are_richardsons_formulas(weak_lags):
+@pytest.mark.parametrize("algorithm, record_every, t_start", [("jacobi", 1, 0.0),
+                                                              ("gauss-seidel", 2, 0.5)])
+def test_values_and_estimates_are_richardsons_formulas(weak_lags, algorithm, record_every,
+                                                       t_start):
     """A tolerance every attempt meets: one attempt with h = step / 2; the recorded values
     are R_h = y_h + (y_h - y_2h) and the estimates |R_h - R_2h| / 3 (order 1), both from
     the closed-form recursions; FMU steps: h, 2h and 4h chains of both FMUs."""
-    step, t_end = 0.1, 8.0
-    res = run_cosim(weak_lags, _global(step, t_end, 1e9))
+    step, t_end = 0.1, t_start + 8.0
+    res = run_cosim(weak_lags, _global(step, t_end, 1e9, algorithm=algorithm,
+                                       record_every=record_every, t_start=t_start))
     assert res.success, res.message
-    h, n = step / 2, round(t_end / (step / 2))
+    h, n = step / 2, round((t_end - t_start) / (step / 2))
     assert [a["step_s"] for a in res.attempts] == [h] and res.n_rejected == 0
-    np.testing.assert_allclose(res.times, np.arange(n // 2 + 1) * step, rtol=0, atol=1e-14)
-    r_h = _richardson(WEAK, Z0, h, n)
-    np.testing.assert_allclose(res.values(), r_h, rtol=1e-13, atol=1e-15)
-    r_2h = _richardson(WEAK, Z0, 2 * h, n // 2)
+    np.testing.assert_allclose(res.times, t_start + np.arange(0, n // 2 + 1, record_every)
+                               * step, rtol=0, atol=1e-14)
+    r_h = _richardson(WEAK, Z0, h, n, algorithm=algorithm, t_start=t_start)
+    np.testing.assert_allclose(res.values(), r_h[::record_every], rtol=1e-13, atol=1e-15)
+    r_2h = _richardson(WEAK, Z0, 2 * h, n // 2, algorithm=algorithm, t_start=t_start)
     est = np.abs(r_h[::2] - r_2h) / 3
     got = res.error_estimates
-    np.testing.assert_allclose(got["time"], np.arange(1, n // 4 + 1) * 4 * h, rtol=0,
-                               atol=1e-14)
+    np.testing.assert_allclose(got["time"], t_start + np.arange(1, n // 4 + 1) * 4 * h,
+                               rtol=0, atol=1e-14)
     np.testing.assert_allclose(np.column_stack([got[c] for c in REC]), est[1:], rtol=1e-8,
                                atol=1e-15)
     assert res.n_fmu_steps == 2 * (n + n // 2 + n // 4)
     assert res.n_steps == n and res.min_step == pytest.approx(h, rel=1e-12)
+    np.testing.assert_allclose(res.accepted_steps, np.column_stack(
+        [t_start + np.arange(n) * h, np.full(n, h)]), rtol=0, atol=1e-13)
 
 
 def test_reaches_the_tolerance_with_fewer_steps_than_the_fixed_step(weak_lags):
@@ -100,6 +107,18 @@ def test_a_wrong_order_is_measured_and_named(weak_lags):
     assert "the error does not behave as h^2 (error_order = 2)" in res.message
     assert "order 1.0" in res.message and "set error_order = 1" in res.message
     assert len(res.attempts) == 2 and "not yet asymptotic" in res.attempts[0]["why"]
+
+
+def test_an_unreachable_tolerance_stops_after_the_finest_step(weak_lags):
+    """tol 1e-12 with max_halvings = 4: the second attempt takes the finest step, 0.1 / 16
+    s (not the 2^-11 s the estimate asks for), and then the run stops, saying why; the
+    values of that last attempt are kept."""
+    res = run_cosim(weak_lags, _global(0.1, 4.0, 1e-12, max_halvings=4))
+    assert not res.success
+    assert "the step cannot be halved below 0.00625 s (max_halvings = 4)" in res.message
+    assert "times the tolerance" in res.message
+    assert [a["step_s"] for a in res.attempts] == pytest.approx([0.05, 0.00625])
+    assert res.t_reached == pytest.approx(4.0) and res.times[-1] == pytest.approx(4.0)
 
 
 def test_discarded_steps_halve_h(small_fmus, tmp_path):

@@ -32,7 +32,8 @@ message. A discarded step or a diverging 2h or 4h chain also halves h; a divergi
 chain stops the run (its result would diverge too).
 
 Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
-three FMU-state saves and restores per 4h (measured in ``bench/error_control.py``). It pays
+two FMU-state saves and two restores per 4h (on the standard system 1.4 times the wall
+time per FMU step of a fixed-step run; ``bench/error_control.py``). It pays
 where the fixed-step error is smooth in h and its size over the run is set by how errors
 accumulate (the standard system passing its resonance); the local controller pays where
 the needed step varies along the run (a fast transient). Both need deterministic FMUs.
@@ -76,13 +77,13 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
     start = coupler.save(cfg.t_start)
     t0_row = coupler.Y.copy()
     attempts = stats.setdefault("attempts", [])
-    measured_order = None
+    mismatch = None  # (measured order, h) of the last attempt failing the order check
     try:
         while True:
             if m < 1:
                 raise Stop(f"global error control: the step cannot be halved below "
                            f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
-                           + attempts[-1]["why"], cfg.t_start)
+                           + attempts[-1]["why"], recorder.last_time)
             recorder.clear()
             recorder.record(cfg.t_start, t0_row)
             estimates = stats["estimates"]
@@ -104,20 +105,24 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
             if raw > 1.0 and not (abs(math.log2(ratio) - p) <= ORDER_BAND if ratio > 0
                                   else False):
                 p_hat = math.log2(ratio) if ratio > 0 else -math.inf
-                if measured_order is not None and abs(p_hat - measured_order) < 0.2:
+                if mismatch is not None and abs(p_hat - mismatch[0]) < 0.2:
                     raise Stop(
                         f"global error control: the error does not behave as h^{p} "
                         f"(error_order = {p}): max|y_2h - y_4h| / max|y_h - y_2h| = "
-                        f"{ratio:.4g} at h = {2 * m * tick:.6g} s and {m * tick:.6g} s, "
-                        f"order {p_hat:.2f}; set error_order = {max(1, round(p_hat))}",
-                        cfg.t_start)
-                measured_order = p_hat
+                        f"{ratio:.4g} at h = {m * tick:.6g} s, order {p_hat:.2f} (order "
+                        f"{mismatch[0]:.2f} at h = {mismatch[1]:.6g} s); set error_order = "
+                        f"{max(1, round(p_hat))} (or the tolerance is at the round-off "
+                        "level of the outputs)", recorder.last_time)
+                mismatch = (p_hat, m * tick)
                 record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
                                  f"2^{p} (order {p_hat:.2f}): not yet asymptotic")
                 jump = 1
             elif worst > 1.0:
+                mismatch = None
                 record["why"] = f"estimated error {worst:.3g} times the tolerance"
                 jump = max(1, math.ceil(math.log2((worst / TARGET) ** (1.0 / (p + 1)))))
+                if m > 1:  # at least try the finest step before giving up
+                    jump = min(jump, m.bit_length() - 1)
             else:
                 stats["min_step"] = m * tick
                 return cfg.t_start + total * tick
@@ -152,8 +157,6 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
     ends = np.empty((3, y.size))  # outputs of the chains at n + 4m
     mids = np.empty((2, y.size))  # chains h and 2h at n + 2m
     worst = max01 = max12 = 0.0
-    history = stats["history"]
-    history.clear()
     bar = progress_bar(cfg.progress, total // period)
     try:
         for n in range(0, total, period):
@@ -204,8 +207,6 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                 raise _Failed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
             worst = max(worst, err)
             estimates.record(t0 + (n + period) * tick, est)
-            for k in range(4):
-                history.append((t0 + (n + k * m) * tick, m * tick))
             if (n + 2 * m) % every == 0:
                 recorder.record(t0 + (n + 2 * m) * tick, mids[0] + (mids[0] - mids[1]) / r1)
             if (n + period) % every == 0:
@@ -213,6 +214,8 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
             if bar is not None:
                 bar.update(1)
         stats["n_steps"] = total // m
+        starts = t0 + np.arange(0, total, m) * tick
+        stats["history"] = np.column_stack([starts, np.full(starts.size, m * tick)])
         ratio = max12 / max01 if max01 > 0 else 0.0
         return worst, (max01 / r1, ratio)
     finally:

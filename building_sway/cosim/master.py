@@ -11,7 +11,8 @@ steps -> terminate. :meth:`Master.close` frees the instances.
 
 Step control
 ------------
-(The loops are in :mod:`building_sway.cosim.stepping`.) Communication points lie on an
+(The loops are in :mod:`building_sway.cosim.stepping` and
+:mod:`building_sway.cosim.extrapolation`.) Communication points lie on an
 integer grid: t = t_start + n * tick with
 tick = step / 2**max_halvings and an integer n; a step size is the difference of two grid
 points, so no time is ever accumulated in floating point (t_k = t_start + k * step exactly
@@ -38,13 +39,22 @@ as a direct product).
   a resonance (the standard system passing omega_1 = Omega0: its local coupling error is
   the same all along the run, so the controller keeps one step and needs more FMU steps
   than the fixed step of the same accuracy, although a schedule of fewer steps exists;
-  see ``bench/error_control.py`` and BENCHMARKS.md). Step doubling needs deterministic
-  FMUs: with narrow-band sway the BuildingSway FMU draws its noise per step, so one step
-  of H and two of H/2 see different noise.
+  see ``bench/error_control.py`` and BENCHMARKS.md).
+* Global error control (``error_control = tol, error_estimate = "global"``;
+  :mod:`building_sway.cosim.extrapolation`): the step-doubled trajectories h, 2h and 4h
+  run side by side without being reset, switched through the FMU states; the recorded
+  values are their Richardson extrapolation (order ``error_order + 1``), and the run is
+  repeated from t_start with the step its error estimate predicts until the estimated
+  error of every recorded value, over the whole run, is within tolerance. On the standard
+  system it needs 0.10-0.39 of the fixed step's FMU steps for the same accuracy.
 
-Rollback needs ``fmi2GetFMUstate``/``fmi2SetFMUstate`` of every FMU: both modes check the
-``canGetAndSetFMUstate`` capability of each FMU before anything runs and refuse with a
-:class:`~building_sway.errors.ParameterError` naming the component otherwise.
+Both need deterministic FMUs: with narrow-band sway the BuildingSway FMU draws its noise
+per step, so steps of different sizes see different noise.
+
+Rollback needs ``fmi2GetFMUstate``/``fmi2SetFMUstate`` of every FMU: every mode using it
+checks the ``canGetAndSetFMUstate`` capability of each FMU before anything runs and
+refuses with a :class:`~building_sway.errors.ParameterError` naming the component
+otherwise.
 
 Status handling
 ---------------

@@ -9,6 +9,7 @@ dict for :func:`building_sway.results.write_csv` (atomic CSV).
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Sequence
@@ -61,6 +62,11 @@ class Recorder:
 
     def __len__(self) -> int:
         return self._n
+
+    @property
+    def last_time(self) -> float:
+        """Time of the last row [s] (NaN when there is none)."""
+        return float(self._rows[self._n - 1, 0]) if self._n else math.nan
 
     @property
     def array(self) -> np.ndarray:
