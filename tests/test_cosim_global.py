@@ -6,6 +6,8 @@ discards, diverging chains and FMU errors."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -105,7 +107,11 @@ def test_a_wrong_order_is_measured_and_named(weak_lags):
     res = run_cosim(weak_lags, _global(0.1, 10.0, 1e-6, error_order=2))
     assert not res.success
     assert "the error does not behave as h^2 (error_order = 2)" in res.message
-    assert "order 1.0" in res.message and "set error_order = 1" in res.message
+    found = re.search(r"measured orders ([-\d.]+) \(h = 0.05 s\), ([-\d.]+) \(h = 0.025 s\)",
+                      res.message)
+    assert found, res.message
+    assert all(abs(float(o) - 1.0) < 0.2 for o in found.groups())  # the pair's order 1
+    assert "set error_order = 1" in res.message
     assert len(res.attempts) == 2 and "not yet asymptotic" in res.attempts[0]["why"]
 
 

@@ -269,7 +269,8 @@ def test_discard_at_every_step_size_gives_up(small_fmus, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["lag_nostate", "probe_nostate"])
-@pytest.mark.parametrize("kwargs", [dict(error_control=1e-6), dict(rollback=True)])
+@pytest.mark.parametrize("kwargs", [dict(error_control=1e-6), dict(rollback=True),
+                                    dict(error_control=1e-6, error_estimate="global")])
 def test_rollback_refused_without_fmu_state(small_fmus, tmp_path, name, kwargs):
     path = write_pair_system(tmp_path / "n.ssp", small_fmus[name], WEAK)
     with load_system(path) as system:

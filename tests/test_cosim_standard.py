@@ -180,6 +180,21 @@ def test_global_error_control_beats_the_fixed_step(harmonic_ssp, harmonic_run):
                                                             res.n_fmu_steps)
 
 
+def test_global_error_control_refuses_noise_drawn_per_step(real_fmus, tmp_path):
+    """Narrow-band sway draws its noise per communication step, so the h, 2h and 4h
+    trajectories see different noise and do not converge: after three attempts whose
+    measured orders are all wrong the run stops saying so, instead of returning an
+    extrapolation of noise."""
+    ssp = write_standard_system(tmp_path / "nb.ssp", fmus=real_fmus, mode="narrowband", seed=3)
+    res = run_cosim(ssp, MasterConfig(step=0.08, t_end=8.0, record=("car.q1",),
+                                      error_control=1e-4, error_estimate="global",
+                                      error_order=2))
+    assert not res.success
+    assert "the error does not behave as h^2" in res.message
+    assert "do not converge as the communication step shrinks" in res.message
+    assert len(res.attempts) == 3
+
+
 # --- command line -----------------------------------------------------------------------------
 
 def _run(argv):

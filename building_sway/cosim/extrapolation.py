@@ -27,8 +27,9 @@ The expansion in h is checked, not assumed: the largest |y_2h - y_4h| over the r
 2^p times the largest |y_h - y_2h| (within 2^(+-0.35)) wherever the unextrapolated error
 exceeds the tolerance. When it is not, the steps are too large for the asymptotic regime
 (the step is halved and the attempt repeated) or ``error_order`` is not the coupling's
-order: two attempts measuring the same other order stop the run with that order in the
-message. A discarded step or a diverging 2h or 4h chain also halves h; a diverging h
+order: two attempts in a row measuring the same other order (within 0.2) stop the run
+naming it, three in a row with orders all over the place (no convergence: an FMU drawing
+random numbers per step) stop it saying so. A discarded step or a diverging 2h or 4h chain also halves h; a diverging h
 chain stops the run (its result would diverge too).
 
 Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
@@ -77,7 +78,7 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
     start = coupler.save(cfg.t_start)
     t0_row = coupler.Y.copy()
     attempts = stats.setdefault("attempts", [])
-    mismatch = None  # (measured order, h) of the last attempt failing the order check
+    mismatches: list = []  # (measured order, h) of the attempts in a row failing the check
     try:
         while True:
             if m < 1:
@@ -105,20 +106,13 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
             if raw > 1.0 and not (abs(math.log2(ratio) - p) <= ORDER_BAND if ratio > 0
                                   else False):
                 p_hat = math.log2(ratio) if ratio > 0 else -math.inf
-                if mismatch is not None and abs(p_hat - mismatch[0]) < 0.2:
-                    raise Stop(
-                        f"global error control: the error does not behave as h^{p} "
-                        f"(error_order = {p}): max|y_2h - y_4h| / max|y_h - y_2h| = "
-                        f"{ratio:.4g} at h = {m * tick:.6g} s, order {p_hat:.2f} (order "
-                        f"{mismatch[0]:.2f} at h = {mismatch[1]:.6g} s); set error_order = "
-                        f"{max(1, round(p_hat))} (or the tolerance is at the round-off "
-                        "level of the outputs)", recorder.last_time)
-                mismatch = (p_hat, m * tick)
+                mismatches.append((p_hat, m * tick))
+                _check_order(mismatches, p, ratio, recorder.last_time)
                 record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
                                  f"2^{p} (order {p_hat:.2f}): not yet asymptotic")
                 jump = 1
             elif worst > 1.0:
-                mismatch = None
+                mismatches.clear()
                 record["why"] = f"estimated error {worst:.3g} times the tolerance"
                 jump = max(1, math.ceil(math.log2((worst / TARGET) ** (1.0 / (p + 1)))))
                 if m > 1:  # at least try the finest step before giving up
@@ -133,6 +127,23 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
             coupler.restore(start, cfg.t_start)
     finally:
         coupler.discard(start)
+
+
+def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
+    """Raise :class:`Stop` when the attempts in a row failing the order check show that
+    halving h will not help: the same other order twice (within 0.2), or three of them."""
+    p_hat, h = mismatches[-1]
+    same = len(mismatches) >= 2 and abs(p_hat - mismatches[-2][0]) < 0.2
+    if not same and len(mismatches) < 3:
+        return
+    orders = ", ".join(f"{o:.2f} (h = {hh:.6g} s)" for o, hh in mismatches)
+    hint = (f"set error_order = {round(p_hat)}" if same and p_hat >= 0.5 else
+            "the results do not converge as the communication step shrinks (an FMU drawing "
+            "random numbers per step?)")
+    raise Stop(f"global error control: the error does not behave as h^{p} (error_order = "
+               f"{p}): max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}; measured orders "
+               f"{orders}; {hint} (or the tolerance is at the round-off level of the "
+               "outputs)", t_last)
 
 
 def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, stats, start,
