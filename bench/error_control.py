@@ -177,8 +177,11 @@ def main() -> dict:
                                                    error_control=tol, error_estimate="global",
                                                    error_order=2))
                 e = error(r)
+                rows = np.searchsorted(r.times, r.error_estimates["time"] - 1e-9)
                 gl.append({"tol": tol, "error_m": e,
                            "estimate_m": float(np.max(r.error_estimates["car.q1"])),
+                           "error_at_estimate_points_m": float(np.max(np.abs(
+                               r.column("car.q1")[rows] - ref[rows]))),
                            "attempts_h_s": [a["step_s"] for a in r.attempts],
                            "order_ratios": [a.get("order_ratio") for a in r.attempts],
                            "fmu_steps": r.n_fmu_steps,

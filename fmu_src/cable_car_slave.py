@@ -211,6 +211,7 @@ class CableCar(SlaveBase):
     # --- set-up ------------------------------------------------------------------------------
     def _configure(self) -> None:
         """Derived objects from the parameter values (validated)."""
+        self._configured_for = None  # until this succeeds
         values = self._values
         params = Parameters().replace(**{name: values[name] for name in PARAMETER_NAMES})
         if params.rope.n_modes != N_MODES:

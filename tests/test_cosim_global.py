@@ -80,6 +80,25 @@ def test_values_and_estimates_are_richardsons_formulas(weak_lags, algorithm, rec
         [t_start + np.arange(n) * h, np.full(n, h)]), rtol=0, atol=1e-13)
 
 
+@pytest.mark.parametrize("t_end, record_every, h", [(1.0, 3, 0.05), (0.9, 1, 0.025)])
+def test_the_end_is_recorded_and_odd_step_counts_start_finer(weak_lags, t_end, record_every,
+                                                            h):
+    """Like the fixed step, the last row is t_end even when record_every does not divide
+    the steps; with an odd number of steps the first attempt takes h = step / 4 (4h must
+    divide the run)."""
+    res = run_cosim(weak_lags, _global(0.1, t_end, 1e9, record_every=record_every))
+    fixed = run_cosim(weak_lags, MasterConfig(step=0.1, t_end=t_end, record=REC,
+                                              record_every=record_every))
+    assert res.success, res.message
+    np.testing.assert_allclose(res.times, fixed.times, rtol=0, atol=1e-14)
+    assert res.attempts[0]["step_s"] == pytest.approx(h)
+    n = round(t_end / h)
+    r_h = _richardson(WEAK, Z0, h, n)  # on the grid of 2h
+    pick = np.round(res.times / (2 * h)).astype(int)
+    np.testing.assert_allclose(res.values(), r_h[pick], rtol=1e-13, atol=1e-15)
+    assert res.error_estimates["time"][-1] == pytest.approx(t_end)
+
+
 def test_reaches_the_tolerance_with_fewer_steps_than_the_fixed_step(weak_lags):
     """Against the exact continuous solution: the repeated attempts end within tolerance,
     the estimate is within 10 % of the true error of the extrapolated values, and the
@@ -93,9 +112,13 @@ def test_reaches_the_tolerance_with_fewer_steps_than_the_fixed_step(weak_lags):
     assert any("repeated with h / " in w for w in res.warnings)
     exact = _exact(WEAK, Z0, res.times)
     true_err = np.max(np.abs(res.values() - exact))
-    est = max(np.max(res.error_estimates[c]) for c in REC)
     assert true_err <= tol, true_err
-    assert est == pytest.approx(true_err, rel=0.1)
+    # the estimates (rows at the output points here, 4h < step) against the true error there
+    rows = np.searchsorted(res.times, res.error_estimates["time"] - 1e-9)
+    np.testing.assert_allclose(res.times[rows], res.error_estimates["time"], atol=1e-12)
+    for j, c in enumerate(REC):
+        at = np.abs(res.values()[rows, j] - exact[rows, j])
+        assert np.max(res.error_estimates[c]) == pytest.approx(np.max(at), rel=0.1), c
     h, n = WEAK.coarsest_step_within(Z0, exact, step, true_err)
     assert res.n_fmu_steps < 2 * n / 3, (res.n_fmu_steps, 2 * n)
 
@@ -115,16 +138,25 @@ def test_a_wrong_order_is_measured_and_named(weak_lags):
     assert len(res.attempts) == 2 and "not yet asymptotic" in res.attempts[0]["why"]
 
 
-def test_an_unreachable_tolerance_stops_after_the_finest_step(weak_lags):
-    """tol 1e-12 with max_halvings = 4: the second attempt takes the finest step, 0.1 / 16
-    s (not the 2^-11 s the estimate asks for), and then the run stops, saying why; the
-    values of that last attempt are kept."""
+def test_an_unreachable_tolerance_stops_at_once(weak_lags):
+    """tol 1e-12 with max_halvings = 4: the first attempt's estimate predicts a step far
+    below the smallest one, 0.1 / 16 s, so the run stops after it, saying why and what step
+    it would need (error ~ h^2: the step of the first attempt times (0.9 tol / E)^(1/2));
+    the values of that attempt are kept."""
     res = run_cosim(weak_lags, _global(0.1, 4.0, 1e-12, max_halvings=4))
     assert not res.success
-    assert "the step cannot be halved below 0.00625 s (max_halvings = 4)" in res.message
-    assert "times the tolerance" in res.message
-    assert [a["step_s"] for a in res.attempts] == pytest.approx([0.05, 0.00625])
+    found = re.search(r"tol = 1e-12 needs a step of about ([\d.e-]+) s, below the smallest "
+                      r"step 0.00625 s \(max_halvings = 4\)", res.message)
+    assert found, res.message
+    worst = res.attempts[0]["max_error_over_tolerance"]
+    assert float(found.group(1)) == pytest.approx(0.05 * (0.9 / worst) ** 0.5, rel=1e-2)
+    assert float(found.group(1)) < 0.00625
+    assert [a["step_s"] for a in res.attempts] == pytest.approx([0.05])
     assert res.t_reached == pytest.approx(4.0) and res.times[-1] == pytest.approx(4.0)
+    # a tolerance the smallest step (8 times smaller) is predicted to just meet, although
+    # the 0.9 tol aimed at would need a smaller one: tried with it
+    ok = run_cosim(weak_lags, _global(0.1, 4.0, worst * 1e-12 / 61, max_halvings=4))
+    assert [a["step_s"] for a in ok.attempts] == pytest.approx([0.05, 0.00625]), ok.attempts
 
 
 def test_discarded_steps_halve_h(small_fmus, tmp_path):
@@ -140,18 +172,41 @@ def test_discarded_steps_halve_h(small_fmus, tmp_path):
     np.testing.assert_allclose(res.values(), ref, rtol=1e-13, atol=1e-15)
 
 
-def test_diverging_coarse_chains_refine_until_stable(small_fmus, tmp_path):
-    """Jacobi on the strong pair is stable only for h < 0.0200007 s: the 2h and 4h chains
-    diverge first and h is halved until all three are stable; the result then meets the
-    tolerance on the exact solution."""
+@pytest.mark.parametrize("limit", [1e3, 1e10])
+def test_diverging_coarse_chains_refine_until_stable(small_fmus, tmp_path, limit):
+    """Jacobi on the strong pair is stable only for h < 0.0200007 s: h is halved until all
+    three chains are stable -- while the 2h or 4h chain passes the output limit, then
+    while the order measured on chains still growing is far from 1 but approaching it
+    (15.7, 5.7, 1.6: three attempts in a row with the limit 1e10, not a reason to stop) --
+    and the result then meets the tolerance on the exact solution."""
     path = write_pair_system(tmp_path / "strong.ssp", small_fmus["lag"], STRONG, x0=(1.0, 0.0))
     with load_system(path) as system:
-        res = run_cosim(system, _global(0.2, 10.0, 1e-4, output_limit=1e3))
+        res = run_cosim(system, _global(0.2, 10.0, 1e-4, output_limit=limit))
     assert res.success, res.message
-    assert any("h chain: diverged at t = " in a.get("why", "") for a in res.attempts)
+    why = [a.get("why", "") for a in res.attempts]
+    assert any("h chain: diverged at t = " in w for w in why)
+    assert sum("not yet asymptotic" in w for w in why) == (2 if limit == 1e3 else 3), why
     assert 4 * res.min_step < STRONG.largest_stable_step()
     true_err = np.max(np.abs(res.values() - _exact(STRONG, (1.0, 0.0), res.times)))
     assert true_err <= 1e-4, true_err
+
+
+def test_a_diverging_system_stops_the_run(small_fmus, tmp_path):
+    """Positive feedback (k1 k2 > a1 a2: the continuous system grows as e^t): every chain
+    passes the output limit near t = ln(2000) = 7.6 s whatever the step, all in the same
+    period of 4h, so the run stops in its first attempt (a coarser chain alone would halve
+    h), naming the output, with nothing recorded past the last completed period."""
+    unstable = LinearPair(a1=1.0, k1=2.0, a2=1.0, k2=2.0)
+    assert not unstable.continuous_stable
+    path = write_pair_system(tmp_path / "unstable.ssp", small_fmus["lag"], unstable,
+                             x0=(1.0, 0.0))
+    with load_system(path) as system:
+        res = run_cosim(system, _global(0.1, 20.0, 1e-3, output_limit=1e3))
+    assert not res.success
+    assert "diverged at t = " in res.message and "exceeds output_limit = 1000" in res.message
+    assert 7.0 < res.t_reached <= 8.0 and res.times[-1] < res.t_reached
+    assert np.max(np.abs(res.values())) <= 1e3
+    assert res.attempts == ()  # all chains cross in the same period: no halving first
 
 
 def test_fmu_error_stops_the_run(small_fmus, tmp_path):

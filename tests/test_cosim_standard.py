@@ -171,7 +171,11 @@ def test_global_error_control_beats_the_fixed_step(harmonic_ssp, harmonic_run):
     ref = solve_deterministic(params, times=res.times, rtol=1e-11, atol=1e-13).state("q1")
     err = np.max(np.abs(res.column("car.q1") - ref))
     assert err <= 1e-4, err
-    assert float(np.max(res.error_estimates["car.q1"])) == pytest.approx(err, rel=0.1)
+    # the estimates sit at every other output point (4h = 0.16 s): compared there
+    rows = np.searchsorted(res.times, res.error_estimates["time"] - 1e-9)
+    np.testing.assert_allclose(res.times[rows], res.error_estimates["time"], atol=1e-12)
+    at = np.abs(res.column("car.q1")[rows] - ref[rows])
+    assert float(np.max(res.error_estimates["car.q1"])) == pytest.approx(np.max(at), rel=0.1)
     assert 0.9 < res.attempts[-1]["order_ratio"] / 4 < 1.1  # global order 2 measured
     fixed = harmonic_run.column("car.q1")[::8]  # step 0.01 s on the same 0.08 s grid
     np.testing.assert_allclose(harmonic_run.times[::8], res.times, rtol=0, atol=1e-12)

@@ -15,29 +15,36 @@ cancels the leading term, and the same with 2h and 4h estimates the error of R_h
 
     E_h = |R_h - R_2h| / (2^(p+1) - 1).
 
-The recorded values are R_h (at every output point; the h and 2h chains meet there), the
-error estimates E_h are kept at the 4h points. An attempt runs from t_start to t_end with
-one h; it is accepted when max_t max_i E_h,i / (tol + rtol |R_h,i|) <= 1. Otherwise all
-FMUs are set back to their state at t_start and the run is repeated with h reduced by the
-power of two that the measured estimate predicts (E ~ h^(p+1), aiming at 0.9 tol). The
-first attempt uses h = step / 2 (step / 4 when t_end - t_start is not a multiple of
-2 step).
+The recorded values are R_h (at every output point; the h and 2h chains meet there). E_h
+exists where the 4h chain has a point: at every output point when 4h <= step, at every
+other one on the first attempt (4h = 2 step). An attempt runs from t_start to t_end with
+one h; it is accepted when max_t max_i E_h,i / (tol + rtol |R_h,i|) <= 1 over those
+points. Otherwise all FMUs are set back to their state at t_start and the run is repeated
+with h reduced by the power of two that the measured estimate predicts (E ~ h^(p+1),
+aiming at 0.9 tol); a tolerance that even the smallest step is predicted to miss stops the
+run at once. The first attempt uses h = step / 2 (step / 4 when t_end - t_start is not a
+multiple of 2 step).
 
-The expansion in h is checked, not assumed: the largest |y_2h - y_4h| over the run must be
-2^p times the largest |y_h - y_2h| (within 2^(+-0.35)) wherever the unextrapolated error
-exceeds the tolerance. When it is not, the steps are too large for the asymptotic regime
-(the step is halved and the attempt repeated) or ``error_order`` is not the coupling's
-order: two attempts in a row measuring the same other order (within 0.2) stop the run
-naming it, three in a row with orders all over the place (no convergence: an FMU drawing
-random numbers per step) stop it saying so. A discarded step or a diverging 2h or 4h chain also halves h; a diverging h
-chain stops the run (its result would diverge too).
+The expansion in h is checked, not assumed: wherever the chains differ by more than half
+the tolerance, the largest |y_2h - y_4h| over the run must be 2^p times the largest
+|y_h - y_2h| (within 2^(+-0.35)). When it is not, the steps are too large for the
+asymptotic regime (h is halved and the attempt repeated) or ``error_order`` is not the
+coupling's order: two attempts in a row measuring the same other order (within 0.2) stop
+the run naming it; three in a row whose orders do not approach p (no convergence: an FMU
+drawing random numbers per step) stop it saying so.
+
+A discarded step, or a 2h or 4h chain exceeding ``output_limit``, halves h. The h chain
+exceeding it stops the run, as the fixed step h would (judged at the end of each period of
+4h, after every chain has stepped through it, so that the order the chains are stepped in
+does not matter): lower ``step`` if the coupling, not the system, is unstable. So does an
+extrapolated value to be recorded exceeding it.
 
 Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
 two FMU-state saves and two restores per 4h (on the standard system 1.4 times the wall
-time per FMU step of a fixed-step run; ``bench/error_control.py``). It pays
-where the fixed-step error is smooth in h and its size over the run is set by how errors
-accumulate (the standard system passing its resonance); the local controller pays where
-the needed step varies along the run (a fast transient). Both need deterministic FMUs.
+time per FMU step of a fixed-step run; ``bench/error_control.py``). It pays where the
+fixed-step error is smooth in h and its size over the run is set by how errors accumulate
+(the standard system passing its resonance); the local controller pays where the needed
+step varies along the run (a fast transient). Both need deterministic FMUs.
 """
 
 from __future__ import annotations
@@ -81,30 +88,31 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
     mismatches: list = []  # (measured order, h) of the attempts in a row failing the check
     try:
         while True:
-            if m < 1:
-                raise Stop(f"global error control: the step cannot be halved below "
-                           f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
-                           + attempts[-1]["why"], recorder.last_time)
             recorder.clear()
             recorder.record(cfg.t_start, t0_row)
             estimates = stats["estimates"]
             estimates.clear()
+            stats["min_step"] = m * tick
             try:
-                worst, orders = _attempt(coupler, recorder, estimates, cfg, stats, start, m)
+                worst, (spread, ratio) = _attempt(coupler, recorder, estimates, cfg, stats,
+                                                  start, m)
             except _Failed as why:
                 attempts.append({"step_s": m * tick, "why": str(why.args[0])})
+                mismatches.clear()
+                if m == 1:
+                    raise Stop(f"global error control: the step cannot be halved below "
+                               f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
+                               f"{why.args[0]}", recorder.last_time) from None
                 coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
                                         f"{why.args[0]}; h halved")
                 stats["n_rejected"] += 1
                 m //= 2
                 coupler.restore(start, cfg.t_start)
                 continue
-            raw, ratio = orders
             record = {"step_s": m * tick, "max_error_over_tolerance": worst,
                       "order_ratio": ratio}
             attempts.append(record)
-            if raw > 1.0 and not (abs(math.log2(ratio) - p) <= ORDER_BAND if ratio > 0
-                                  else False):
+            if spread > 0.5 and not (ratio > 0 and abs(math.log2(ratio) - p) <= ORDER_BAND):
                 p_hat = math.log2(ratio) if ratio > 0 else -math.inf
                 mismatches.append((p_hat, m * tick))
                 _check_order(mismatches, p, ratio, recorder.last_time)
@@ -115,11 +123,22 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
                 mismatches.clear()
                 record["why"] = f"estimated error {worst:.3g} times the tolerance"
                 jump = max(1, math.ceil(math.log2((worst / TARGET) ** (1.0 / (p + 1)))))
-                if m > 1:  # at least try the finest step before giving up
-                    jump = min(jump, m.bit_length() - 1)
+                if m >> jump < 1:
+                    finest = worst / m ** (p + 1)  # predicted at h = one tick
+                    if finest > 1.0:
+                        raise Stop(
+                            f"global error control: tol = {cfg.error_control:g} needs a "
+                            f"step of about {m * tick * (TARGET / worst) ** (1 / (p + 1)):.3g}"
+                            f" s, below the smallest step {tick:.3g} s (max_halvings = "
+                            f"{cfg.max_halvings}); at h = {m * tick:.6g} s the "
+                            f"{record['why']}", recorder.last_time)
+                    jump = m.bit_length() - 1  # the smallest step may just do
             else:
-                stats["min_step"] = m * tick
                 return cfg.t_start + total * tick
+            if m == 1:
+                raise Stop(f"global error control: the step cannot be halved below "
+                           f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
+                           f"{record['why']}", recorder.last_time)
             coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
                                     f"{record['why']}; repeated with h / {2 ** jump}")
             stats["n_rejected"] += 1
@@ -131,25 +150,39 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
 
 def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
     """Raise :class:`Stop` when the attempts in a row failing the order check show that
-    halving h will not help: the same other order twice (within 0.2), or three of them."""
-    p_hat, h = mismatches[-1]
+    halving h will not help: the same other order twice (within 0.2), or three whose
+    distances from p do not shrink."""
+    p_hat = mismatches[-1][0]
     same = len(mismatches) >= 2 and abs(p_hat - mismatches[-2][0]) < 0.2
-    if not same and len(mismatches) < 3:
+    dist = [abs(o - p) for o, _ in mismatches[-3:]]
+    stuck = len(dist) == 3 and not dist[0] > dist[1] > dist[2]
+    if not (same or stuck):
         return
-    orders = ", ".join(f"{o:.2f} (h = {hh:.6g} s)" for o, hh in mismatches)
-    hint = (f"set error_order = {round(p_hat)}" if same and p_hat >= 0.5 else
-            "the results do not converge as the communication step shrinks (an FMU drawing "
-            "random numbers per step?)")
+    orders = ", ".join(f"{o:.2f} (h = {h:.6g} s)" for o, h in mismatches)
+    if same and p_hat >= 0.5 and round(p_hat) != p:
+        hint = f"set error_order = {round(p_hat)}"
+    elif same and p_hat >= 0.5:
+        hint = f"the error is not ~ h^{p} but ~ h^{p_hat:.2f}: Richardson's extrapolation " \
+               "does not apply; use the local error control or fixed steps"
+    else:
+        hint = ("the results do not converge as the communication step shrinks (an FMU "
+                "drawing random numbers per step?)")
     raise Stop(f"global error control: the error does not behave as h^{p} (error_order = "
                f"{p}): max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}; measured orders "
                f"{orders}; {hint} (or the tolerance is at the round-off level of the "
                "outputs)", t_last)
 
 
+def _check_limit(coupler: Coupler, values: np.ndarray, t: float, limit: float) -> None:
+    """The divergence test of the chains' outputs, for an extrapolated value to record."""
+    if not (values @ values <= squared_limit(limit)):
+        check_divergence(coupler, t, limit, values, what="the extrapolation of ")
+
+
 def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, stats, start,
              m: int):
     """One run t_start -> t_end with the chains h = m ticks, 2h, 4h; returns the largest
-    error over tolerance and (largest unextrapolated error over tolerance, order ratio)."""
+    error over tolerance and (largest |y_h - y_2h| over tolerance, order ratio)."""
     t0, big = cfg.t_start, 1 << cfg.max_halvings
     tick = cfg.step / big
     total = cfg.n_steps * big
@@ -167,6 +200,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
     loaded = 0  # the chain whose state the FMUs hold (all equal at the start)
     ends = np.empty((3, y.size))  # outputs of the chains at n + 4m
     mids = np.empty((2, y.size))  # chains h and 2h at n + 2m
+    est_max = np.zeros(y.size)  # largest estimate since the last recorded row
     worst = max01 = max12 = 0.0
     bar = progress_bar(cfg.progress, total // period)
     try:
@@ -174,6 +208,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
             # the chain the FMUs hold goes first and the last one stays loaded: two saves
             # and two restores per period
             order = (loaded, *(L for L in range(3) if L != loaded))
+            diverged = {}
             for i, level in enumerate(order):
                 if i:
                     coupler.restore(states[level] if states[level] is not None else start,
@@ -193,9 +228,8 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                             check_divergence(coupler, t0 + (a + size) * tick,
                                              cfg.output_limit)
                         except Stop as stop:
-                            if level == 0:
-                                raise
-                            raise _Failed(f"the {2 ** level}h chain: {stop.args[0]}") from None
+                            diverged[level] = stop
+                            break
                     if level < 2 and j == (1 >> level):  # at n + 2m
                         mids[level] = y
                 ends[level] = y
@@ -205,6 +239,11 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                 if i < 2 and n + period < total:
                     states[level] = coupler.save(t0 + (n + period) * tick)
             loaded = order[-1]
+            if diverged:
+                if 0 in diverged:
+                    raise diverged[0]
+                level = min(diverged)
+                raise _Failed(f"the {2 ** level}h chain: {diverged[level].args[0]}")
             y0, y1, y2 = ends
             d01, d12 = y0 - y1, y1 - y2
             r_h = y0 + d01 / r1
@@ -217,18 +256,23 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
             if not math.isfinite(err):
                 raise _Failed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
             worst = max(worst, err)
-            estimates.record(t0 + (n + period) * tick, est)
+            np.maximum(est_max, est, out=est_max)
             if (n + 2 * m) % every == 0:
-                recorder.record(t0 + (n + 2 * m) * tick, mids[0] + (mids[0] - mids[1]) / r1)
-            if (n + period) % every == 0:
+                r_mid = mids[0] + (mids[0] - mids[1]) / r1
+                _check_limit(coupler, r_mid, t0 + (n + 2 * m) * tick, cfg.output_limit)
+                recorder.record(t0 + (n + 2 * m) * tick, r_mid)
+            if (n + period) % every == 0 or n + period == total:
+                _check_limit(coupler, r_h, t0 + (n + period) * tick, cfg.output_limit)
                 recorder.record(t0 + (n + period) * tick, r_h)
+                estimates.record(t0 + (n + period) * tick, est_max)
+                est_max[:] = 0.0
             if bar is not None:
                 bar.update(1)
         stats["n_steps"] = total // m
         starts = t0 + np.arange(0, total, m) * tick
         stats["history"] = np.column_stack([starts, np.full(starts.size, m * tick)])
         ratio = max12 / max01 if max01 > 0 else 0.0
-        return worst, (max01 / r1, ratio)
+        return worst, (max01, ratio)
     finally:
         for s in states:
             if s is not None:

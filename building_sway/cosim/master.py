@@ -45,8 +45,11 @@ as a direct product).
   run side by side without being reset, switched through the FMU states; the recorded
   values are their Richardson extrapolation (order ``error_order + 1``), and the run is
   repeated from t_start with the step its error estimate predicts until the estimated
-  error of every recorded value, over the whole run, is within tolerance. On the standard
-  system it needs 0.10-0.39 of the fixed step's FMU steps for the same accuracy.
+  error over the whole run (at every point of the 4h chain) is within tolerance. On the
+  standard system it needs 0.10-0.39 of the FMU steps of the fixed step of the same
+  accuracy, and 0.24-0.45 of those of the fixed step that just meets the requested
+  tolerance (tol 1e-4 to 1e-7; at 1e-3 its first attempt, h = step / 2, over-delivers and
+  takes 1.43 times those: give a larger ``step`` for loose tolerances).
 
 Both need deterministic FMUs: with narrow-band sway the BuildingSway FMU draws its noise
 per step, so steps of different sizes see different noise.
@@ -200,6 +203,9 @@ class MasterConfig:
         if self.error_estimate not in ERROR_ESTIMATES:
             raise range_error("error_estimate", self.error_estimate, "-",
                               "one of " + ", ".join(repr(a) for a in ERROR_ESTIMATES))
+        if self.error_estimate != "local" and self.error_control is None:
+            raise ParameterError(f"error_estimate = {self.error_estimate!r} needs error_control "
+                                 "(a tolerance, in the units of the outputs)")
         rtol = float(self.error_rtol)
         if not (math.isfinite(rtol) and rtol >= 0):
             raise range_error("error_rtol", self.error_rtol, "-", "[0, inf)")
@@ -274,7 +280,9 @@ class CosimResult:
         steps h of the kept chain.
     error_estimates : ndarray, structured
         With global error control: the estimated error of the recorded (extrapolated)
-        values, fields ``time`` (every 4h) and the recorded outputs; empty otherwise.
+        values, fields ``time`` and the recorded outputs; one row at every recorded time
+        that is a point of the 4h chain (every other one on a first attempt with
+        4h = 2 step), holding the largest estimate since the previous row; empty otherwise.
     attempts : tuple of dict
         With global error control: every attempt's step h [s] and why it was repeated.
     """

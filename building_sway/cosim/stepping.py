@@ -45,14 +45,17 @@ def progress_bar(enabled: bool | None, total: int):
                 delay=0.5)  # shown only on runs longer than 0.5 s
 
 
-def check_divergence(coupler: Coupler, t: float, limit: float) -> None:
-    """Raise :class:`Stop` naming the first output that is non-finite or exceeds ``limit``."""
-    y = coupler.Y
+def check_divergence(coupler: Coupler, t: float, limit: float, values=None,
+                     what: str = "") -> None:
+    """Raise :class:`Stop` naming the first output that is non-finite or exceeds ``limit``
+    (in ``values``, laid out as ``coupler.Y``, default ``coupler.Y`` itself; ``what``
+    qualifies the value in the message)."""
+    y = coupler.Y if values is None else values
     bad = ~(np.abs(y) <= limit)
     if np.any(bad):
         i = int(np.argmax(bad))
         comp, var = next(k for k, j in coupler.y_index.items() if j == i)
-        raise Stop(f"diverged at t = {t:.9g} s: {comp}.{var} = {float(y[i])!r} exceeds "
+        raise Stop(f"diverged at t = {t:.9g} s: {what}{comp}.{var} = {float(y[i])!r} exceeds "
                    f"output_limit = {limit:g} (or is not finite)", t)
 
 
