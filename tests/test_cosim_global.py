@@ -228,3 +228,8 @@ def test_config_validation(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         MasterConfig(step=0.1, t_end=1.0, error_control=1e-3,
                      **{"error_estimate": "global", **kwargs})
+
+
+def test_global_needs_a_tolerance():
+    with pytest.raises(ParameterError, match="error_estimate = 'global' needs error_control"):
+        MasterConfig(step=0.1, t_end=1.0, error_estimate="global")
