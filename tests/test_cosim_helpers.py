@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 
 from building_sway.cosim.probe_fmus import build_linear_lag_fmu, build_probe_fmu
-from building_sway.cosim.system import load_system
 from building_sway.cosim.ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec,
                                      ParameterValue, SystemDescription, write_ssp)
+from building_sway.cosim.system import load_system
 
 _CACHE: dict[str, dict[str, Path]] = {}
 

@@ -52,7 +52,8 @@ as a direct product).
   takes 1.43 times those: give a larger ``step`` for loose tolerances).
 
 Both need deterministic FMUs: with narrow-band sway the BuildingSway FMU draws its noise
-per step, so steps of different sizes see different noise.
+per step, so steps of different sizes see different noise (global control notices that
+its results do not converge and stops; local control cannot tell).
 
 Rollback needs ``fmi2GetFMUstate``/``fmi2SetFMUstate`` of every FMU: every mode using it
 checks the ``canGetAndSetFMUstate`` capability of each FMU before anything runs and
@@ -83,9 +84,9 @@ import numpy as np
 from ..errors import ParameterError, SystemFileError
 from ..params import range_error
 from .coupling import Coupler
+from .extrapolation import run_global_error_control
 from .recorder import Recorder
 from .slave import FMIStatusError, Slave, claim_logger
-from .extrapolation import run_global_error_control
 from .stepping import Stop, check_divergence, run_error_control, run_fixed
 from .system import System, load_system
 
