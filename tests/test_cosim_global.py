@@ -172,41 +172,49 @@ def test_discarded_steps_halve_h(small_fmus, tmp_path):
     np.testing.assert_allclose(res.values(), ref, rtol=1e-13, atol=1e-15)
 
 
-@pytest.mark.parametrize("limit", [1e3, 1e10])
+@pytest.mark.parametrize("limit", [5.0, 1e3, 1e10])
 def test_diverging_coarse_chains_refine_until_stable(small_fmus, tmp_path, limit):
-    """Jacobi on the strong pair is stable only for h < 0.0200007 s: h is halved until all
-    three chains are stable -- while the 2h or 4h chain passes the output limit, then
-    while the order measured on chains still growing is far from 1 but approaching it
-    (15.7, 5.7, 1.6: three attempts in a row with the limit 1e10, not a reason to stop) --
-    and the result then meets the tolerance on the exact solution."""
+    """Jacobi on the strong pair is stable only for h < 0.0200007 s, and the first h is
+    0.1 s: h is halved while chains pass the output limit disagreeing (a coupling
+    instability, not the system's) and while the order measured on chains still growing is
+    far from 1 but approaching it (15.7, 5.7, 1.6 in a row with the limit 1e10: not a
+    reason to stop). Whatever the limit, the result then meets the tolerance on the exact
+    solution."""
     path = write_pair_system(tmp_path / "strong.ssp", small_fmus["lag"], STRONG, x0=(1.0, 0.0))
     with load_system(path) as system:
         res = run_cosim(system, _global(0.2, 10.0, 1e-4, output_limit=limit))
     assert res.success, res.message
     why = [a.get("why", "") for a in res.attempts]
-    assert any("h chain: diverged at t = " in w for w in why)
-    assert sum("not yet asymptotic" in w for w in why) == (2 if limit == 1e3 else 3), why
+    assert "diverged at t = " in why[0] and "h chain" in why[0], why
+    if limit == 1e10:
+        assert sum("not yet asymptotic" in w for w in why) == 3, why
     assert 4 * res.min_step < STRONG.largest_stable_step()
     true_err = np.max(np.abs(res.values() - _exact(STRONG, (1.0, 0.0), res.times)))
     assert true_err <= 1e-4, true_err
 
 
-def test_a_diverging_system_stops_the_run(small_fmus, tmp_path):
-    """Positive feedback (k1 k2 > a1 a2: the continuous system grows as e^t): every chain
-    passes the output limit near t = ln(2000) = 7.6 s whatever the step, all in the same
-    period of 4h, so the run stops in its first attempt (a coarser chain alone would halve
-    h), naming the output, with nothing recorded past the last completed period."""
+@pytest.mark.parametrize("record_every", [1, 50])
+def test_a_diverging_system_stops_the_run(small_fmus, tmp_path, record_every):
+    """Positive feedback (k1 k2 > a1 a2: the continuous system grows as e^t, passing 1000
+    at t = ln(2000) = 7.6 s): the extrapolated value passes the output limit first (7.8 s;
+    the chains, less accurate, at 8.0-9.2 s) while the h and 2h chains agree within 50 %,
+    so the run stops in its first attempt instead of halving, naming the output, with
+    nothing recorded past the last completed period. Recording every 5 s only, no
+    extrapolated value is checked before the h chain itself passes the limit (8.0 s)."""
     unstable = LinearPair(a1=1.0, k1=2.0, a2=1.0, k2=2.0)
     assert not unstable.continuous_stable
     path = write_pair_system(tmp_path / "unstable.ssp", small_fmus["lag"], unstable,
                              x0=(1.0, 0.0))
     with load_system(path) as system:
-        res = run_cosim(system, _global(0.1, 20.0, 1e-3, output_limit=1e3))
+        res = run_cosim(system, _global(0.1, 20.0, 1e-3, output_limit=1e3,
+                                        record_every=record_every))
     assert not res.success
+    assert ("the extrapolation of" in res.message) is (record_every == 1), res.message
     assert "diverged at t = " in res.message and "exceeds output_limit = 1000" in res.message
+    assert "the system itself grows, a smaller step would not help" in res.message
     assert 7.0 < res.t_reached <= 8.0 and res.times[-1] < res.t_reached
     assert np.max(np.abs(res.values())) <= 1e3
-    assert res.attempts == ()  # all chains cross in the same period: no halving first
+    assert res.attempts == ()
 
 
 def test_fmu_error_stops_the_run(small_fmus, tmp_path):

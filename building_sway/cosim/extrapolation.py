@@ -19,7 +19,7 @@ The recorded values are R_h (at every output point; the h and 2h chains meet the
 exists where the 4h chain has a point: at every output point when 4h <= step, at every
 other one on the first attempt (4h = 2 step). An attempt runs from t_start to t_end with
 one h; it is accepted when max_t max_i E_h,i / (tol + rtol |R_h,i|) <= 1 over those
-points. Otherwise all FMUs are set back to their state at t_start and the run is repeated
+points and every output the master reads (connected and recorded). Otherwise all FMUs are set back to their state at t_start and the run is repeated
 with h reduced by the power of two that the measured estimate predicts (E ~ h^(p+1),
 aiming at 0.9 tol); a tolerance that even the smallest step is predicted to miss stops the
 run at once. The first attempt uses h = step / 2 (step / 4 when t_end - t_start is not a
@@ -31,13 +31,20 @@ the tolerance, the largest |y_2h - y_4h| over the run must be 2^p times the larg
 asymptotic regime (h is halved and the attempt repeated) or ``error_order`` is not the
 coupling's order: two attempts in a row measuring the same other order (within 0.2) stop
 the run naming it; three in a row whose orders do not approach p (no convergence: an FMU
-drawing random numbers per step) stop it saying so.
+drawing random numbers per step) stop it saying so. The check compares maxima over the
+whole run; on a run of only a few periods of 4h it has little to go on, and an accepted
+estimate can be off by a factor of about 2 (seen on 4 steps). With ``error_rtol`` > 0 the
+step a repeat predicts is less reliable (the scale changes near zero crossings of an
+output), which costs attempts, not accuracy.
 
-A discarded step, or a 2h or 4h chain exceeding ``output_limit``, halves h. The h chain
-exceeding it stops the run, as the fixed step h would (judged at the end of each period of
-4h, after every chain has stepped through it, so that the order the chains are stepped in
-does not matter): lower ``step`` if the coupling, not the system, is unstable. So does an
-extrapolated value to be recorded exceeding it.
+A discarded step halves h. So does a chain, or an extrapolated value, exceeding
+``output_limit`` -- unless the system itself diverges: when the h chain (or the
+extrapolation) passes the limit while the h and 2h chains still agreed within AGREE
+(max |y_h - y_2h| <= AGREE max |y_h| at the last complete period), smaller steps would
+only reproduce the growth, and the run stops, naming the output. Chains that disagree
+more are a coupling unstable at that step (Jacobi on a strong coupling), which halving
+cures. The decision is taken at the end of each period of 4h, after every chain has
+stepped through it, so the order the chains are stepped in does not matter.
 
 Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
 two FMU-state saves and two restores per 4h (on the standard system 1.4 times the wall
@@ -57,10 +64,11 @@ from .coupling import Coupler
 from .recorder import Recorder
 from .stepping import Stop, _fail, check_divergence, progress_bar, squared_limit
 
-__all__ = ["run_global_error_control", "ORDER_BAND", "TARGET"]
+__all__ = ["run_global_error_control", "ORDER_BAND", "TARGET", "AGREE"]
 
 ORDER_BAND = 0.35  # accepted |log2(max|y_2h - y_4h| / max|y_h - y_2h|) - p|
 TARGET = 0.9  # a repeated attempt aims at this fraction of the tolerance
+AGREE = 0.5  # chains this close (relative) when one passes output_limit: the system diverges
 
 
 class _Failed(Exception):
@@ -114,10 +122,10 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
             attempts.append(record)
             if spread > 0.5 and not (ratio > 0 and abs(math.log2(ratio) - p) <= ORDER_BAND):
                 p_hat = math.log2(ratio) if ratio > 0 else -math.inf
-                mismatches.append((p_hat, m * tick))
-                _check_order(mismatches, p, ratio, recorder.last_time)
                 record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
                                  f"2^{p} (order {p_hat:.2f}): not yet asymptotic")
+                mismatches.append((p_hat, m * tick))
+                _check_order(mismatches, p, ratio, recorder.last_time)
                 jump = 1
             elif worst > 1.0:
                 mismatches.clear()
@@ -159,9 +167,9 @@ def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
     if not (same or stuck):
         return
     orders = ", ".join(f"{o:.2f} (h = {h:.6g} s)" for o, h in mismatches)
-    if same and p_hat >= 0.5 and round(p_hat) != p:
+    if same and 0.5 <= p_hat < 8.5 and round(p_hat) != p:
         hint = f"set error_order = {round(p_hat)}"
-    elif same and p_hat >= 0.5:
+    elif same and 0.5 <= p_hat < 8.5:
         hint = f"the error is not ~ h^{p} but ~ h^{p_hat:.2f}: Richardson's extrapolation " \
                "does not apply; use the local error control or fixed steps"
     else:
@@ -173,10 +181,24 @@ def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
                "outputs)", t_last)
 
 
-def _check_limit(coupler: Coupler, values: np.ndarray, t: float, limit: float) -> None:
-    """The divergence test of the chains' outputs, for an extrapolated value to record."""
+def _diverges(stop: Stop, agree: float) -> Stop:
+    """The run's end for a system that diverges whatever the step (see the docstring)."""
+    return Stop(f"{stop.args[0]}; the h and 2h chains agreed within {100 * agree:.2g} % "
+                "before: the system itself grows, a smaller step would not help", stop.args[1])
+
+
+def _check_limit(coupler: Coupler, values: np.ndarray, t: float, limit: float,
+                 agree: float) -> None:
+    """The divergence test of the chains' outputs, for an extrapolated value to record:
+    the system diverges when the chains agree, otherwise h is halved."""
     if not (values @ values <= squared_limit(limit)):
-        check_divergence(coupler, t, limit, values, what="the extrapolation of ")
+        try:
+            check_divergence(coupler, t, limit, values, what="the extrapolation of ")
+        except Stop as stop:
+            if agree <= AGREE:
+                raise _diverges(stop, agree) from None
+            raise _Failed(f"{stop.args[0]} (the h and 2h chains differ by "
+                          f"{100 * agree:.3g} %)") from None
 
 
 def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, stats, start,
@@ -202,6 +224,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
     mids = np.empty((2, y.size))  # chains h and 2h at n + 2m
     est_max = np.zeros(y.size)  # largest estimate since the last recorded row
     worst = max01 = max12 = 0.0
+    agree = math.inf  # max |y_h - y_2h| / max |y_h| at the last complete period
     bar = progress_bar(cfg.progress, total // period)
     try:
         for n in range(0, total, period):
@@ -240,9 +263,9 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                     states[level] = coupler.save(t0 + (n + period) * tick)
             loaded = order[-1]
             if diverged:
-                if 0 in diverged:
-                    raise diverged[0]
                 level = min(diverged)
+                if level == 0 and agree <= AGREE:
+                    raise _diverges(diverged[0], agree)
                 raise _Failed(f"the {2 ** level}h chain: {diverged[level].args[0]}")
             y0, y1, y2 = ends
             d01, d12 = y0 - y1, y1 - y2
@@ -253,16 +276,17 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                 err = float(np.max(est * scale))
                 max01 = max(max01, float(np.max(np.abs(d01) * scale)))
                 max12 = max(max12, float(np.max(np.abs(d12) * scale)))
+                agree = float(np.max(np.abs(d01)) / np.max(np.abs(y0)))
             if not math.isfinite(err):
                 raise _Failed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
             worst = max(worst, err)
             np.maximum(est_max, est, out=est_max)
             if (n + 2 * m) % every == 0:
                 r_mid = mids[0] + (mids[0] - mids[1]) / r1
-                _check_limit(coupler, r_mid, t0 + (n + 2 * m) * tick, cfg.output_limit)
+                _check_limit(coupler, r_mid, t0 + (n + 2 * m) * tick, cfg.output_limit, agree)
                 recorder.record(t0 + (n + 2 * m) * tick, r_mid)
             if (n + period) % every == 0 or n + period == total:
-                _check_limit(coupler, r_h, t0 + (n + period) * tick, cfg.output_limit)
+                _check_limit(coupler, r_h, t0 + (n + period) * tick, cfg.output_limit, agree)
                 recorder.record(t0 + (n + period) * tick, r_h)
                 estimates.record(t0 + (n + period) * tick, est_max)
                 est_max[:] = 0.0

@@ -267,7 +267,8 @@ class CosimResult:
     min_step : float
         Smallest accepted step [s].
     warnings : tuple of str
-        FMU warnings (with component and time) and notes such as broken cycles.
+        FMU warnings (with component and time; a message repeated at the same time, as
+        retried and step-doubled steps repeat it, once) and notes such as broken cycles.
     order : tuple of str
         Stepping order used (Gauss-Seidel; Jacobi lists the components).
     cycles : tuple of tuple of str
@@ -506,7 +507,9 @@ class Master:
                 s.terminate(t_reached)
             except FMIStatusError as exc:
                 notes.append(str(exc))
-        warnings = tuple(coupler.warnings if coupler is not None else ()) + tuple(notes)
+        # the same warning at the same time again (a retried or step-doubled step): once
+        warnings = tuple(dict.fromkeys(coupler.warnings if coupler is not None else ())) \
+            + tuple(notes)
         if recorder is None:
             recorder = Recorder(self.record_names, [0] * len(self.record_names), 1)
         return CosimResult(
