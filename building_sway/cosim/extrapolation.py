@@ -19,11 +19,11 @@ The recorded values are R_h (at every output point; the h and 2h chains meet the
 exists where the 4h chain has a point: at every output point when 4h <= step, at every
 other one on the first attempt (4h = 2 step). An attempt runs from t_start to t_end with
 one h; it is accepted when max_t max_i E_h,i / (tol + rtol |R_h,i|) <= 1 over those
-points and every output the master reads (connected and recorded). Otherwise all FMUs are set back to their state at t_start and the run is repeated
-with h reduced by the power of two that the measured estimate predicts (E ~ h^(p+1),
-aiming at 0.9 tol); a tolerance that even the smallest step is predicted to miss stops the
-run at once. The first attempt uses h = step / 2 (step / 4 when t_end - t_start is not a
-multiple of 2 step).
+points and every output the master reads (connected and recorded). Otherwise all FMUs are
+set back to their state at t_start and the run is repeated with h reduced by the power of
+two that the measured estimate predicts (E ~ h^(p+1), aiming at 0.9 tol); a tolerance that
+even the smallest step is predicted to miss stops the run at once. The first attempt uses
+h = step / 2 (step / 4 when t_end - t_start is not a multiple of 2 step).
 
 The expansion in h is checked, not assumed: wherever the chains differ by more than half
 the tolerance, the largest |y_2h - y_4h| over the run must be 2^p times the largest
@@ -47,8 +47,8 @@ cures. The decision is taken at the end of each period of 4h, after every chain 
 stepped through it, so the order the chains are stepped in does not matter.
 
 Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
-two FMU-state saves and two restores per 4h (on the standard system 1.4 times the wall
-time per FMU step of a fixed-step run; ``bench/error_control.py``). It pays where the
+two FMU-state saves and two restores per 4h (on the standard system 1.4-1.55 times the
+wall time per FMU step of a fixed-step run; ``bench/error_control.py``). It pays where the
 fixed-step error is smooth in h and its size over the run is set by how errors accumulate
 (the standard system passing its resonance); the local controller pays where the needed
 step varies along the run (a fast transient). Both need deterministic FMUs.
