@@ -105,50 +105,45 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
                 worst, (spread, ratio) = _attempt(coupler, recorder, estimates, cfg, stats,
                                                   start, m)
             except _Failed as why:
-                attempts.append({"step_s": m * tick, "why": str(why.args[0])})
+                record = {"step_s": m * tick, "why": str(why.args[0])}
+                attempts.append(record)
                 mismatches.clear()
-                if m == 1:
-                    raise Stop(f"global error control: the step cannot be halved below "
-                               f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
-                               f"{why.args[0]}", recorder.last_time) from None
-                coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
-                                        f"{why.args[0]}; h halved")
-                stats["n_rejected"] += 1
-                m //= 2
-                coupler.restore(start, cfg.t_start)
-                continue
-            record = {"step_s": m * tick, "max_error_over_tolerance": worst,
-                      "order_ratio": ratio}
-            attempts.append(record)
-            if spread > 0.5 and not (ratio > 0 and abs(math.log2(ratio) - p) <= ORDER_BAND):
-                p_hat = math.log2(ratio) if ratio > 0 else -math.inf
-                record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
-                                 f"2^{p} (order {p_hat:.2f}): not yet asymptotic")
-                mismatches.append((p_hat, m * tick))
-                _check_order(mismatches, p, ratio, recorder.last_time)
-                jump = 1
-            elif worst > 1.0:
-                mismatches.clear()
-                record["why"] = f"estimated error {worst:.3g} times the tolerance"
-                jump = max(1, math.ceil(math.log2((worst / TARGET) ** (1.0 / (p + 1)))))
-                if m >> jump < 1:
-                    finest = worst / m ** (p + 1)  # predicted at h = one tick
-                    if finest > 1.0:
-                        raise Stop(
-                            f"global error control: tol = {cfg.error_control:g} needs a "
-                            f"step of about {m * tick * (TARGET / worst) ** (1 / (p + 1)):.3g}"
-                            f" s, below the smallest step {tick:.3g} s (max_halvings = "
-                            f"{cfg.max_halvings}); at h = {m * tick:.6g} s the "
-                            f"{record['why']}", recorder.last_time)
-                    jump = m.bit_length() - 1  # the smallest step may just do
+                jump, action = 1, "h halved"
             else:
-                return cfg.t_start + total * tick
+                record = {"step_s": m * tick, "max_error_over_tolerance": worst,
+                          "order_ratio": ratio}
+                attempts.append(record)
+                if spread > 0.5 and not (ratio > 0 and abs(math.log2(ratio) - p) <= ORDER_BAND):
+                    p_hat = math.log2(ratio) if ratio > 0 else -math.inf
+                    record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
+                                     f"2^{p} (order {p_hat:.2f}): not yet asymptotic")
+                    mismatches.append((p_hat, m * tick))
+                    _check_order(mismatches, p, ratio, recorder.last_time)
+                    jump = 1
+                elif worst > 1.0:
+                    mismatches.clear()
+                    record["why"] = f"estimated error {worst:.3g} times the tolerance"
+                    jump = max(1, math.ceil(math.log2((worst / TARGET) ** (1.0 / (p + 1)))))
+                    if m >> jump < 1:
+                        finest = worst / m ** (p + 1)  # predicted at h = one tick
+                        if finest > 1.0:
+                            raise Stop(
+                                f"global error control: tol = {cfg.error_control:g} needs a "
+                                f"step of about "
+                                f"{m * tick * (TARGET / worst) ** (1 / (p + 1)):.3g} s, below "
+                                f"the smallest step {tick:.3g} s (max_halvings = "
+                                f"{cfg.max_halvings}); at h = {m * tick:.6g} s the "
+                                f"{record['why']}", recorder.last_time)
+                        jump = m.bit_length() - 1  # the smallest step may just do
+                else:
+                    return cfg.t_start + total * tick
+                action = f"repeated with h / {2 ** jump}"
             if m == 1:
                 raise Stop(f"global error control: the step cannot be halved below "
                            f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
                            f"{record['why']}", recorder.last_time)
             coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
-                                    f"{record['why']}; repeated with h / {2 ** jump}")
+                                    f"{record['why']}; {action}")
             stats["n_rejected"] += 1
             m >>= jump
             coupler.restore(start, cfg.t_start)
