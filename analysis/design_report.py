@@ -7,7 +7,7 @@ response envelopes (mean +- 3 sd of the rope's mid-length displacement v_mid and
 vertical displacement u_M), the probability that |v_mid| exceeds the clearance during the
 run, and the methods with their limits, quantified by the EL-vs-Monte-Carlo comparison of
 this very configuration. :func:`plot_sweep` draws the heat maps (two swept parameters) or
-line plots (one) of :func:`building_sway.sweep.run_sweep`.
+line plots (one) of :func:`building_sway.ensemble.sweep.run_sweep`.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from building_sway import frequencies, sweep
-from building_sway.montecarlo import MonteCarloSettings
+from building_sway import frequencies
+from building_sway.ensemble import sweep
+from building_sway.montecarlo.engine import MonteCarloSettings
 from building_sway.params import Parameters, field_info
 from building_sway.results import atomic_write_text, write_csv
 
@@ -44,8 +45,8 @@ class DesignReport:
         omega_1 = f0 (resonance passage), :func:`building_sway.frequencies.crossing`.
     freqs : FrequencyResult
         omega_1(t), omega_M(t) on the output grid.
-    el : building_sway.sweep.ELResponse
-    mc : building_sway.sweep.MCResponse
+    el : building_sway.ensemble.sweep.ELResponse
+    mc : building_sway.ensemble.sweep.MCResponse
     el_s, mc_s : float
         Wall times [s] of the two methods.
     backend : str
@@ -337,7 +338,7 @@ def markdown(rep: DesignReport) -> str:
               f"{rep.mc_s:.1f} s, {rep.backend}); its only errors are the sampling error "
               "(the +- figures, one standard error) and the time step (for the paper's case "
               "the step error of every mean and variance curve is about 4e-4 of its peak at "
-              "the default 1/28 s: `building_sway.montecarlo.step_accuracy`). Exceedance is "
+              "the default 1/28 s: `building_sway.montecarlo.engine.step_accuracy`). Exceedance is "
               "checked at the output times only; between them "
               "a path may exceed briefly, so the continuous-time probability is slightly "
               "higher. "

@@ -65,7 +65,7 @@ class Fig34:
 
 def compute_fig34(params: Parameters, *, zetas=ZETAS_FIG3, t_end: float = 60.0,
                   dt: float = 0.05) -> Fig34:
-    from building_sway.linearization import equivalent_linearization
+    from building_sway.moments.linearization import equivalent_linearization
 
     det = compute_deterministic(params, t_end=t_end, dt=dt)
     el = {}
@@ -140,8 +140,8 @@ def compute_mc_comparison(params: Parameters, *, zeta_f: float, n_samples: int, 
     import time
 
     from building_sway import sway
-    from building_sway.linearization import equivalent_linearization
-    from building_sway.montecarlo import DEFAULT_DT, run_montecarlo
+    from building_sway.moments.linearization import equivalent_linearization
+    from building_sway.montecarlo.engine import DEFAULT_DT, run_montecarlo
 
     p = params.replace(filter_damping_ratio=zeta_f)
     s = time.perf_counter()
@@ -158,7 +158,7 @@ def compute_mc_comparison(params: Parameters, *, zeta_f: float, n_samples: int, 
     _, cov = sway.mean_and_covariance(p.sway, mc.times)
     clo = None
     if closure:
-        from building_sway.closure import moment_closure
+        from building_sway.moments.closure import moment_closure
 
         clo = moment_closure(p, times=mc.times)
     return MCComparison(zeta_f, el, mc, cov[:, 0, 0], cov[:, 2, 2], el_seconds, mc_seconds, clo)

@@ -404,7 +404,7 @@ def _linear_section(params: Parameters, out: Path, *, dt: float) -> str:
     """Frozen-time stationary vs transient variance and frequency-response snapshots."""
     from building_sway import model, sway
     from building_sway.deterministic import output_grid
-    from building_sway.linearization import equivalent_linearization
+    from building_sway.moments.linearization import equivalent_linearization
 
     from . import linear, plots
 

@@ -15,7 +15,7 @@ import numpy as np
 from building_sway import model
 from building_sway.deterministic import output_grid, solve_deterministic
 from building_sway.errors import ParameterError
-from building_sway.linearization import equivalent_linearization
+from building_sway.moments.linearization import equivalent_linearization
 from building_sway.params import Parameters, range_error
 from building_sway.profile import TravelProfile
 

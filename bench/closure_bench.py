@@ -1,12 +1,12 @@
 """Benchmark of the order-4 cumulant-neglect closure on the paper's case; prints one JSON object.
 
 The case: N = 1, zeta_f = 0.01, t in [0, 60] s, output every 0.05 s, default tolerances
-(building_sway.closure_engine.DEFAULT_RTOL / DEFAULT_ATOL), compiled integrator, closure in
+(building_sway.moments.engine.DEFAULT_RTOL / DEFAULT_ATOL), compiled integrator, closure in
 the quasi-static car frame (329 moment equations).
 
 Reported (times in seconds):
 
-* ``import_s``: importing building_sway.closure (numba included);
+* ``import_s``: importing building_sway.moments.closure (numba included);
 * ``first_call_s``: the first call in this process (loads numba's on-disk cache, or compiles
   when there is none: see ``cache_was_warm``);
 * ``second_process_first_call_s``: the first call in a fresh process once the cache exists;
@@ -16,7 +16,7 @@ Reported (times in seconds):
   both tolerances are tightened 100x;
 * ``other_methods_median_s``: warm times of cumulant3, cumulant2 (car frame) and the paper's
   Gaussian equivalent linearization;
-* Monte Carlo for comparison (``building_sway.montecarlo.run_montecarlo``, default step,
+* Monte Carlo for comparison (``building_sway.montecarlo.engine.run_montecarlo``, default step,
   all cores): ``mc_4000_s`` for 4000 samples, the relative standard error of Var[q] it
   leaves (max over 20-60 s), and ``mc_samples_for_1pct_se`` / ``mc_time_for_1pct_se_s``: the
   samples (and the time, scaled linearly) for a 1 % standard error of Var[q] over 20-60 s,
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     import numpy as np
 
-    from building_sway import closure, linearization
+    from building_sway.moments import closure, linearization
     from building_sway.params import Parameters
     import_s = time.perf_counter() - t0
 
@@ -116,7 +116,7 @@ def main(argv=None) -> int:
                rel_accuracy=rel, other_methods_median_s=others)
 
     if not args.no_mc:
-        from building_sway import montecarlo
+        from building_sway.montecarlo import engine as montecarlo
         montecarlo.run_montecarlo(params, n_samples=256, seed=1, progress=False)  # warm-up
         w0 = time.perf_counter()
         mc = montecarlo.run_montecarlo(params, n_samples=4000, seed=1, progress=False)

@@ -1,7 +1,7 @@
 """Moment methods against Monte Carlo on the paper's case; prints one JSON object.
 
 For zeta_f in {0.01, 0.001} (MODEL.md section 4; N = 1, 0-60 s): one Monte Carlo run
-(``building_sway.montecarlo.run_montecarlo``, default step 1/28 s, fixed seed, ``--samples``
+(``building_sway.montecarlo.engine.run_montecarlo``, default step 1/28 s, fixed seed, ``--samples``
 paths, at least 4000) and, on its output grid,
 
 * ``gaussian``: the paper's equivalent linearization (Gaussian closure, Eqs. 4.3, 4.19);
@@ -75,7 +75,8 @@ def main(argv=None) -> int:
     if args.samples < 4000:
         ap.error("--samples must be at least 4000")
 
-    from building_sway import closure, linearization, montecarlo
+    from building_sway.moments import closure, linearization
+    from building_sway.montecarlo import engine as montecarlo
     from building_sway.params import Parameters
 
     base = Parameters()

@@ -227,7 +227,7 @@ def bench_calls(fmus: dict, n: int = 100_000) -> dict:
     """Per-call cost of fmpy's ctypes fmi2DoStep / fmi2GetReal / fmi2SetReal (1 value)."""
     from building_sway.cosim.slave import Slave
     from building_sway.cosim.system import load_system
-    from building_sway.cosim.linear_pair import LinearPair, write_pair_system
+    from building_sway.testing.linear_pair import LinearPair, write_pair_system
 
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -263,7 +263,7 @@ def bench_calls(fmus: dict, n: int = 100_000) -> dict:
 
 def bench_trivial_pairs(fmus: dict, n_steps: int, repeats: int, libcosim: bool) -> dict:
     """The master (and libcosim) on a pair of trivial FMUs: pure FMI-layer cost per step."""
-    from building_sway.cosim.linear_pair import LinearPair, write_pair_system
+    from building_sway.testing.linear_pair import LinearPair, write_pair_system
     from building_sway.cosim.master import Master, MasterConfig
     from building_sway.cosim.system import load_system
 
@@ -308,7 +308,7 @@ def main(argv=None) -> int:
         except ImportError:
             args.no_libcosim = True
 
-    from building_sway.cosim.probe_fmus import build_linear_lag_fmu, build_probe_fmu
+    from building_sway.testing.probe_fmus import build_linear_lag_fmu, build_probe_fmu
     from building_sway.cosim.standard import write_standard_system
     from building_sway.fmu import build_fmus
 

@@ -1,4 +1,4 @@
-"""Benchmark of the Dask back-end (building_sway.parallel); prints one JSON object.
+"""Benchmark of the Dask back-end (building_sway.ensemble.runs); prints one JSON object.
 
 Case: the paper's (Section 5, zeta_f = 0.01), 20,000 Monte Carlo samples, t in [0, 60] s, the
 default step dt = 1/28 s, statistics at every step, the library's automatic chunk size for 2
@@ -58,7 +58,7 @@ for p in (str(ROOT), str(ROOT / "bench")):
 
 def timed_run_chunk(params, blocks, **kwargs):
     """``montecarlo.run_chunk`` and its compute time in the worker [s]."""
-    from building_sway import montecarlo as mc
+    from building_sway.montecarlo import engine as mc
 
     t0 = time.perf_counter()
     out = mc.run_chunk(params, blocks, **kwargs)
@@ -79,7 +79,7 @@ def idle_cluster_cpu(config=None, seconds: float = 4.0) -> dict:
     import dask
     import psutil
 
-    from building_sway import backends
+    from building_sway.ensemble import backends
 
     saved = backends.LOCAL_CLUSTER_CONFIG
     if config is not None:  # a plain LocalCluster with these settings
@@ -110,10 +110,11 @@ def idle_cluster_cpu(config=None, seconds: float = 4.0) -> dict:
 def one_run(backend, params, settings, n_samples, seed, chunks, store_dir=None):
     """(wall [s], sum of chunk compute times [s], n_chunks, EnsembleStatistics, time in
     ResultStore.save [s])."""
-    from building_sway import montecarlo as mc
-    from building_sway.parallel import run_chunked
-    from building_sway.resultstore import (ResultStore, decode_chunk_result,
-                                           encode_chunk_result)
+    from building_sway.montecarlo import engine as mc
+    from building_sway.ensemble.runs import run_chunked
+    from building_sway.ensemble.resultstore import (
+        ResultStore, decode_chunk_result, encode_chunk_result,
+    )
 
     total = mc.ChunkResult()
     compute = [0.0]
@@ -158,9 +159,10 @@ def main(argv=None) -> dict:
 
     import numpy as np
 
-    from building_sway import montecarlo as mc
-    from building_sway.parallel import (DaskBackend, InProcessBackend, auto_chunk_plan,
-                                        chunk_ranges)
+    from building_sway.montecarlo import engine as mc
+    from building_sway.ensemble.runs import (
+        DaskBackend, InProcessBackend, auto_chunk_plan, chunk_ranges,
+    )
     from building_sway.params import Parameters
     from montecarlo_bench import two_core_scaling
 

@@ -1,11 +1,11 @@
 """Benchmark of equivalent linearization on the paper's case; prints one JSON object.
 
 The case: N = 1, zeta_f = 0.01, t in [0, 60] s, output every 0.05 s, default tolerances
-(building_sway.linearization.DEFAULT_RTOL / DEFAULT_ATOL), compiled closed-form route.
+(building_sway.moments.linearization.DEFAULT_RTOL / DEFAULT_ATOL), compiled closed-form route.
 
 Reported (times in seconds):
 
-* ``import_s``: importing building_sway.linearization (numba included);
+* ``import_s``: importing building_sway.moments.linearization (numba included);
 * ``first_call_s``: the first call in this process (loads numba's on-disk cache, or compiles
   when there is none: see ``cache_was_warm``);
 * ``second_process_first_call_s``: the first call in a fresh process once the cache exists;
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     import numpy as np
 
-    from building_sway import linearization as el
+    from building_sway.moments import linearization as el
     t_import = time.perf_counter() - t0
 
     cache_was_warm = None

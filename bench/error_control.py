@@ -121,9 +121,9 @@ def best_schedule(d: np.ndarray, target: float, p: float) -> np.ndarray:
 
 def main() -> dict:
     from building_sway.cosim import master as master_mod
-    from building_sway.cosim.linear_pair import LinearPair, write_pair_system
+    from building_sway.testing.linear_pair import LinearPair, write_pair_system
     from building_sway.cosim.master import MasterConfig, run_cosim
-    from building_sway.cosim.probe_fmus import build_linear_lag_fmu
+    from building_sway.testing.probe_fmus import build_linear_lag_fmu
     from building_sway.cosim.standard import write_standard_system
     from building_sway.cosim.system import load_system
     from building_sway.deterministic import solve_deterministic

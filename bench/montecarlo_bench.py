@@ -1,4 +1,4 @@
-"""Benchmark of the Monte Carlo engine (building_sway.montecarlo); prints one JSON object.
+"""Benchmark of the Monte Carlo engine (building_sway.montecarlo.engine); prints one JSON object.
 
 Case: the paper's (Section 5, zeta_f = 0.01), 1000 samples, t in [0, 60] s, the default step
 dt = 1/28 s, statistics at every step. Reported: the first call in this process (import
@@ -99,7 +99,7 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
-    from building_sway import montecarlo as mc
+    from building_sway.montecarlo import engine as mc
     from building_sway.params import Parameters
     import_s = time.perf_counter() - t0
 

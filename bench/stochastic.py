@@ -64,8 +64,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--samples", type=int, default=1000)
     args = ap.parse_args(argv)
 
-    from building_sway import linearization as el
-    from building_sway import montecarlo as mc
+    from building_sway.moments import linearization as el
+    from building_sway.montecarlo import engine as mc
     from building_sway.params import Parameters
 
     params = Parameters().replace(filter_damping_ratio=0.01)

@@ -14,14 +14,15 @@ import sys
 from dataclasses import dataclass, field
 from typing import Callable
 
-import numba
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import _jit, model
-from .errors import ParameterError
+from . import jit, model
+from .errors import ParameterError, TooManyEvaluations
 from .params import Parameters, range_error
 from .profile import TravelProfile
+
+numba = jit.require_numba()
 
 __all__ = ["DeterministicResult", "solve_deterministic", "output_grid", "resolve_times",
            "DEFAULT_RTOL",
@@ -113,10 +114,6 @@ def resolve_times(times, t_end: float, dt_output: float) -> np.ndarray:
     return times
 
 
-class _TooManyEvaluations(Exception):
-    """Raised inside the right-hand side to stop a run that needs too many evaluations."""
-
-
 @numba.njit(cache=True)
 def _rhs(t, x, consts, n, L, V, a, amp, omega, phase, coef, u, out):
     """The compiled right-hand side: coefficients at (L, V, a), harmonic sway at t, drift."""
@@ -131,7 +128,7 @@ def _rhs(t, x, consts, n, L, V, a, amp, omega, phase, coef, u, out):
 
 def _kernel():
     """The compiled right-hand side, its disk cache keyed on model.py too (see _jit)."""
-    _jit.stamp_caches((_rhs,), (model, sys.modules[__name__]))
+    jit.stamp_caches((_rhs,), (model, sys.modules[__name__]))
     return _rhs
 
 
@@ -218,7 +215,7 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
         def f(t, xx, seg=seg):
             counter[0] += 1
             if counter[0] > max_evaluations:
-                raise _TooManyEvaluations(t)
+                raise TooManyEvaluations(t)
             L, V, a = prof.evaluate_segment(seg, t)
             if coefficient_hook is None:
                 return rhs(t, xx, consts, n, float(L), float(V), float(a), amp, omega, phase,
@@ -232,7 +229,7 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
         try:
             sol = solve_ivp(f, (a_t, b_t), x, method="DOP853", rtol=rtol, atol=atol,
                             t_eval=t_eval, events=diverged)
-        except _TooManyEvaluations as exc:
+        except TooManyEvaluations as exc:
             success = False
             message = (f"stopped near t = {exc.args[0]:.6g} s after {max_evaluations} "
                        f"right-hand-side evaluations: the response is diverging or too stiff")

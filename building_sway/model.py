@@ -53,11 +53,7 @@ import numpy as np
 
 from .params import SWAY_SHAPES, Parameters
 
-try:  # the kernels stay plain Python; numba may compile them when they call each other
-    from numba.extending import register_jitable as _jitable
-except ImportError:  # pragma: no cover - numba is a dependency, but the core does not need it
-    def _jitable(fn):
-        return fn
+from .jit import jitable
 
 __all__ = [
     "SHAPE_IDS",
@@ -120,13 +116,13 @@ def state_labels(n_modes: int, *, stochastic: bool = True) -> list[str]:
     return labels
 
 
-@_jitable
+@jitable
 def n_coefficients(n_modes: int) -> int:
     """Length of the packed coefficient vector for N modes."""
     return 3 * n_modes * n_modes + 6 * n_modes + 6
 
 
-@_jitable
+@jitable
 def coefficient_offsets(n):
     """Offsets of the blocks of the packed coefficient vector.
 
@@ -177,7 +173,7 @@ def physical_constants(params: Parameters, *, filter_alpha: float = 0.0) -> np.n
                      float(filter_alpha)])
 
 
-@_jitable
+@jitable
 def sway_shape(eta, shape_id):
     """Sway shape Psi(eta) (Eq. 2.5 with MODEL.md's fix); ``shape_id`` as in :data:`SHAPE_IDS`.
 
@@ -192,7 +188,7 @@ def sway_shape(eta, shape_id):
     return 0.5 * (3.0 * e2 - e2 * eta)
 
 
-@_jitable
+@jitable
 def coefficients_into(consts, n, L, V, a, out):
     """Fill the packed coefficients (see :func:`coefficient_offsets`) at (L, V, a).
 
@@ -344,7 +340,7 @@ def modal_forcing(params: Parameters, L, V, v0, v0_dot, v0_ddot) -> np.ndarray:
 
 # --- drift and Jacobian kernels ---------------------------------------------------------
 
-@_jitable
+@jitable
 def mechanical_drift_into(x, u, coef, out):
     """Drift of the mechanical state ``x`` driven by sway ``u = [v0, v0', v0'']``, Eq. (2.8).
 
@@ -376,7 +372,7 @@ def mechanical_drift_into(x, u, coef, out):
     return out
 
 
-@_jitable
+@jitable
 def mechanical_jacobian_into(x, u, coef, jx, ju):
     """Analytic Jacobian of :func:`mechanical_drift_into`: ``jx = d f / d x`` (``(..., 2N+2,
     2N+2)``) and ``ju = d f / d u`` (``(..., 2N+2, 3)``), filled and returned."""
@@ -411,7 +407,7 @@ def mechanical_jacobian_into(x, u, coef, jx, ju):
     return jx, ju
 
 
-@_jitable
+@jitable
 def drift_into(y, coef, out):
     """Drift c(Y, t) of the full stochastic state, Eqs. (3.5)-(3.6) for N modes.
 
@@ -437,7 +433,7 @@ def drift_into(y, coef, out):
     return out
 
 
-@_jitable
+@jitable
 def jacobian_into(y, coef, out):
     """Analytic Jacobian d c / d Y of :func:`drift_into`, ``out`` of shape ``(..., 2N+5, 2N+5)``."""
     n = (y.shape[-1] - 5) // 2
@@ -506,7 +502,7 @@ def diffusion(n_modes: int, filter_alpha: float, spectral_level: float) -> np.nd
     return d
 
 
-@_jitable
+@jitable
 def harmonic_sway(amplitude, omega, phase, t):
     """Harmonic sway v0 = A0 sin(Omega0 t + phi) (MODEL.md section 3) and its exact
     derivatives: ``(v0 [m], v0_dot [m/s], v0_ddot [m/s^2], v0_dddot [m/s^3])``."""

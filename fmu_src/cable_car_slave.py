@@ -49,7 +49,7 @@ import os
 import numpy as np
 from pythonfmu import DefaultExperiment
 
-from building_sway import model
+from building_sway import jit, model
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters, field_info
 from building_sway.profile import TravelProfile
@@ -138,8 +138,7 @@ def _compiled_kernels():
         kernels = None
         if os.environ.get("BUILDING_SWAY_FMU_JIT", "1").strip() != "0":
             try:
-                import numba
-
+                numba = jit.require_numba()  # registers the model's kernels with numba
                 kernels = (
                     numba.njit("float64[::1](float64[::1], float64[::1], int64, "
                                + ", ".join(["float64"] * 12) + ")", cache=False)(_rk4_piece),

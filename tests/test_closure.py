@@ -1,4 +1,4 @@
-"""Cumulant-neglect moment closure (building_sway.closure and its helpers) against exact answers.
+"""Cumulant-neglect moment closure (building_sway.moments.closure and its helpers) against exact answers.
 
 * the polynomial structure read off model.drift_into is the drift (random points, N = 1, 2);
 * set partitions, moment-cumulant relations (univariate textbook forms, round trip);
@@ -26,8 +26,11 @@ import scipy.linalg
 import scipy.optimize
 from numpy.testing import assert_allclose
 
-from building_sway import (car_frame, closure, closure_engine, cumulants, linearization as el,
-                           model, moment_system, polydrift, sway)
+from building_sway.moments import (
+    car_frame, closure, engine as closure_engine, cumulants, linearization as el, moment_system,
+    polydrift,
+)
+from building_sway import model, sway
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 from building_sway.profile import Segment, TravelProfile
@@ -461,7 +464,7 @@ def test_paper_case_tracks_monte_carlo(zeta_f):
     10 % + 4 se; Gaussian EL misses Var[q] by more than 100 % somewhere."""
     import dataclasses
 
-    from building_sway import montecarlo
+    from building_sway.montecarlo import engine as montecarlo
 
     params = dataclasses.replace(P, sway=dataclasses.replace(P.sway,
                                                              filter_damping_ratio=zeta_f))

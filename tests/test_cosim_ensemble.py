@@ -12,9 +12,9 @@ from building_sway.cosim.master import MasterConfig, run_cosim
 from building_sway.cosim.standard import write_standard_system
 from building_sway.cosim.system import load_system
 from building_sway.errors import ParameterError
-from building_sway.montecarlo import run_montecarlo
+from building_sway.montecarlo.engine import run_montecarlo
 from building_sway.params import Parameters
-from building_sway.stats import EnsembleStatistics
+from building_sway.montecarlo.stats import EnsembleStatistics
 from test_cosim_helpers import lag_component, real_fmus, small_fmus, write_system  # noqa: F401
 
 pytestmark = pytest.mark.fmu

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from building_sway.cosim.linear_pair import LinearPair, write_pair_system
+from building_sway.testing.linear_pair import LinearPair, write_pair_system
 from building_sway.cosim.master import MasterConfig, run_cosim
 from building_sway.cosim.system import load_system
 from building_sway.errors import ParameterError

@@ -1,6 +1,6 @@
 """Shared fixtures and helpers of the co-simulation tests (tests/test_cosim_*.py); no tests.
 
-* :func:`small_fmus` -- session fixture: the test FMUs of ``building_sway.cosim.probe_fmus``
+* :func:`small_fmus` -- session fixture: the test FMUs of ``building_sway.testing.probe_fmus``
   (pythonfmu LinearLag with and without get/set state, C Probe with and without), built once
   into a temporary folder;
 * :func:`real_fmus` -- session fixture: the project's BuildingSway and CableCar FMUs
@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from building_sway.cosim.probe_fmus import build_linear_lag_fmu, build_probe_fmu
-from building_sway.cosim.ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec,
-                                     ParameterValue, SystemDescription, write_ssp)
+from building_sway.testing.probe_fmus import build_linear_lag_fmu, build_probe_fmu
+from building_sway.cosim.ssp import (
+    ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
+)
 from building_sway.cosim.system import load_system
 
 _CACHE: dict[str, dict[str, Path]] = {}
@@ -76,11 +77,11 @@ def write_system(path: Path, components, connections, files: dict, **kwargs) -> 
 
 def cosim_parser() -> argparse.ArgumentParser:
     """A parser with the co-simulation commands (as building_sway.cli wires them)."""
-    from building_sway.cli import _Parser
-    from building_sway.cosim.cli_commands import add_commands
+    from building_sway.cli import Parser
+    from building_sway.cli.cosim_commands import add_commands
 
-    parser = _Parser(prog="building-sway")
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    parser = Parser(prog="building-sway")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser)
     sub.required = True
     add_commands(sub)
     return parser

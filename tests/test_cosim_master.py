@@ -2,7 +2,7 @@
 
 Two first-order lags in a loop, each FMU integrating exactly with its input held, so that
 the co-simulation is the discrete recursion z_{n+1} = M z_n with M_J (Jacobi) or M_GS
-(Gauss-Seidel) of building_sway.cosim.linear_pair, Eq. (3): the master must reproduce it
+(Gauss-Seidel) of building_sway.testing.linear_pair, Eq. (3): the master must reproduce it
 to round-off, detect the divergence of Jacobi where rho(M_J) > 1 while Gauss-Seidel stays
 stable, and handle every FMI status.
 """
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from building_sway.cosim.linear_pair import LinearPair, observed_growth, write_pair_system
+from building_sway.testing.linear_pair import LinearPair, observed_growth, write_pair_system
 from building_sway.cosim.master import Master, MasterConfig, run_cosim
 from building_sway.cosim.system import load_system
 from building_sway.errors import ParameterError

@@ -9,9 +9,10 @@ import zipfile
 import pytest
 
 from building_sway.cosim.graph import gauss_seidel_order, strongly_connected_components
-from building_sway.cosim.ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec,
-                                     ParameterValue, SystemDescription, parse_ssd, read_ssd,
-                                     ssd_xml, write_ssp)
+from building_sway.cosim.ssp import (
+    ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, parse_ssd,
+    read_ssd, ssd_xml, write_ssp,
+)
 from building_sway.cosim.system import load_system
 from building_sway.errors import SystemFileError
 from test_cosim_helpers import lag_component, small_fmus, write_system  # noqa: F401

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from building_sway.linearization import equivalent_linearization
-from building_sway.montecarlo import DEFAULT_DT, run_montecarlo
+from building_sway.moments.linearization import equivalent_linearization
+from building_sway.montecarlo.engine import DEFAULT_DT, run_montecarlo
 from building_sway.params import Parameters
 
 

@@ -1,4 +1,4 @@
-"""Exactness of the Gaussian cubature rules (building_sway.gaussian) against Isserlis' theorem.
+"""Exactness of the Gaussian cubature rules (building_sway.moments.gaussian) against Isserlis' theorem.
 
 For Y = mu + Z, Z ~ N(0, P) (Isserlis / Wick): E[Y_i] = mu_i, E[Y_i Y_j] = mu_i mu_j + P_ij,
 E[Y_i Y_j Y_k] = mu_i mu_j mu_k + mu_i P_jk + mu_j P_ik + mu_k P_ij, and
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from building_sway import gaussian
+from building_sway.moments import gaussian
 
 
 def _random_cov(rng, n, rank=None):

@@ -11,7 +11,7 @@ from analysis.stability import check_stability
 from building_sway import model, sway
 from building_sway.cli import main
 from building_sway.errors import ParameterError
-from building_sway.linearization import equivalent_linearization
+from building_sway.moments.linearization import equivalent_linearization
 from building_sway.params import Parameters
 
 P = Parameters()

@@ -1,4 +1,4 @@
-"""Equivalent linearization (building_sway.linearization) against exact answers.
+"""Equivalent linearization (building_sway.moments.linearization) against exact answers.
 
 * the filter block equals the exact linear-filter moments (Eq. 5.2, sway.mean_and_covariance);
 * the Caughey-Stumpf transient covariance of a linear oscillator started at rest;
@@ -6,7 +6,7 @@
 * the closed form (4.18) and the cubature route agree along the paper's run;
 * Caughey's equivalent-linearization variance of the Duffing oscillator;
 * symmetry and positive semi-definiteness along the paper's run, for N = 1, 2, 3;
-* the compiled Dormand-Prince integrator (building_sway.ode) on an exact solution.
+* the compiled Dormand-Prince integrator (building_sway.moments.ode) on an exact solution.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ import scipy.linalg
 import scipy.optimize
 from numpy.testing import assert_allclose
 
-from building_sway import gaussian, linearization as el, model, ode, sway
+from building_sway.moments import gaussian, linearization as el, ode
+from building_sway import model, sway
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 from building_sway.profile import Segment, TravelProfile
@@ -358,7 +359,7 @@ def test_compiled_caches_are_stamped_with_model_source():
     import hashlib
     from pathlib import Path
 
-    from building_sway import el_kernels
+    from building_sway.moments import el_kernels
 
     el.equivalent_linearization(P, t_end=1.0)
     h = hashlib.sha256()
@@ -373,7 +374,8 @@ def test_other_compiled_kernels_are_stamped_with_model_source():
     import hashlib
     from pathlib import Path
 
-    from building_sway import deterministic, montecarlo
+    from building_sway import deterministic
+    from building_sway.montecarlo import engine as montecarlo
 
     deterministic.solve_deterministic(P, t_end=0.5)
     montecarlo.run_montecarlo(P, n_samples=2, seed=0, t_end=1.0, progress=False)

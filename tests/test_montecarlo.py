@@ -1,4 +1,4 @@
-"""Tests of the Monte Carlo engine (building_sway.montecarlo) against exact answers.
+"""Tests of the Monte Carlo engine (building_sway.montecarlo.engine) against exact answers.
 
 Every statistical comparison uses a fixed seed and a tolerance of 4 standard errors of the
 Monte Carlo estimate (se_mean, se_variance), at a handful of times, so the tests are
@@ -17,7 +17,8 @@ import scipy.linalg
 from numpy.testing import assert_allclose
 from scipy.integrate import quad
 
-from building_sway import model, montecarlo as mc, sway
+from building_sway import model, sway
+from building_sway.montecarlo import engine as mc
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 

@@ -1,4 +1,4 @@
-"""Execution back-ends and resumable result directories (building_sway.parallel, .resultstore).
+"""Execution back-ends and resumable result directories (building_sway.ensemble.runs, .resultstore).
 
 Every comparison of statistics is exact (``np.array_equal``): the chunk seeds come from the
 blocks' ``SeedSequence(seed, spawn_key=(k,))`` and the statistics merge over a fixed binary
@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from building_sway import montecarlo as mc
-from building_sway import parallel
+from building_sway.montecarlo import engine as mc
+from building_sway.ensemble import runs as parallel
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 from building_sway.results import read_csv
-from building_sway.resultstore import (MANIFEST, ResultStoreError, decode_chunk_result,
-                                       encode_chunk_result)
+from building_sway.ensemble.resultstore import (
+    MANIFEST, ResultStoreError, decode_chunk_result, encode_chunk_result,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 P0 = Parameters()
@@ -65,10 +66,10 @@ def reference():
 
 @pytest.fixture
 def cli_main():
-    """``building_sway.cli.main`` (which registers this module's commands)."""
-    from building_sway import cli
+    """``building_sway.cli`` (which registers this module's commands)."""
+    from building_sway.cli import main
 
-    return cli.main
+    return main
 
 
 def _ensemble(**kw):
@@ -407,12 +408,12 @@ def test_montecarlo_command_unreachable_scheduler(tmp_path, cli_main, capsys):
 def test_cosim_ensemble_on_dask_is_identical_and_resumable(dask_backend, tmp_path):
     ensemble = pytest.importorskip("building_sway.cosim.ensemble")
     pytest.importorskip("pythonfmu")
-    from building_sway.cli import _Parser
-    from building_sway.cosim.cli_commands import add_commands as cosim_commands
+    from building_sway.cli import Parser
+    from building_sway.cli.cosim_commands import add_commands as cosim_commands
     from building_sway.cosim.master import MasterConfig
 
-    parser = _Parser(prog="building-sway")
-    cosim_commands(parser.add_subparsers(dest="command", parser_class=_Parser))
+    parser = Parser(prog="building-sway")
+    cosim_commands(parser.add_subparsers(dest="command", parser_class=Parser))
     ssp = tmp_path / "nb.ssp"
     args = parser.parse_args(["system", "--mode", "narrowband", "--seed", "3", "--t-end", "2",
                               "--out", str(ssp)])
@@ -435,7 +436,7 @@ def test_cosim_ensemble_on_dask_is_identical_and_resumable(dask_backend, tmp_pat
 
 
 def test_workers_with_other_code_are_refused(dask_backend, monkeypatch):
-    from building_sway import resultstore
+    from building_sway.ensemble import resultstore
 
     real = resultstore.code_version()
     monkeypatch.setattr(resultstore, "code_version",

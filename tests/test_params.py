@@ -5,8 +5,10 @@ import math
 import pytest
 
 from building_sway.errors import ParameterError
-from building_sway.params import (BuildingParams, Parameters, ProfileParams, RopeCarParams,
-                                  SwayParams, field_info, load_parameters)
+from building_sway.params import (
+    BuildingParams, Parameters, ProfileParams, RopeCarParams, SwayParams, field_info,
+    load_parameters,
+)
 
 
 def test_defaults_are_the_papers():

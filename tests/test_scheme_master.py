@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from analysis.scheme import LinearSlave, largest_stable_step
-from building_sway.cosim.linear_pair import LinearPair, observed_growth, write_pair_system
+from building_sway.testing.linear_pair import LinearPair, observed_growth, write_pair_system
 from building_sway.cosim.master import MasterConfig, run_cosim
 from building_sway.cosim.system import load_system
 from test_cosim_helpers import small_fmus  # noqa: F401

@@ -1,4 +1,4 @@
-"""Tests of the streaming ensemble statistics (building_sway.stats)."""
+"""Tests of the streaming ensemble statistics (building_sway.montecarlo.stats)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from building_sway.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
+from building_sway.montecarlo.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 
 
 def _data(n=1000, n_times=6, n_states=3, seed=7):

@@ -1,4 +1,4 @@
-"""Design quantities and sweeps (building_sway.sweep), the design report (analysis.design_report).
+"""Design quantities and sweeps (building_sway.ensemble.sweep), the design report (analysis.design_report).
 
 Exact checks: the mid-span maps against the model's displacement and its time derivative,
 Rice's formula against its closed form and against direct integration of the joint
@@ -20,14 +20,15 @@ from numpy.testing import assert_allclose
 from scipy.integrate import quad
 from scipy.stats import multivariate_normal
 
-from building_sway import model, montecarlo as mc, sway
-from building_sway import parallel, sweep
+from building_sway import model, sway
+from building_sway.montecarlo import engine as mc
+from building_sway.ensemble import runs as parallel, sweep
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 from building_sway.profile import TravelProfile
 from building_sway.results import read_csv
-from building_sway.resultstore import MANIFEST, ResultStoreError
-from building_sway.stats import RunningMoments
+from building_sway.ensemble.resultstore import MANIFEST, ResultStoreError
+from building_sway.montecarlo.stats import RunningMoments
 
 P0 = Parameters()
 ST = mc.MonteCarloSettings()  # the paper's case: every 1/28 s to 60 s
@@ -46,10 +47,10 @@ def dask_backend():
 
 @pytest.fixture
 def cli_main():
-    """``building_sway.cli.main`` (which registers this module's commands)."""
-    from building_sway import cli
+    """``building_sway.cli`` (which registers this module's commands)."""
+    from building_sway.cli import main
 
-    return cli.main
+    return main
 
 
 # --- axes -----------------------------------------------------------------------------------

@@ -3,11 +3,11 @@
 Sample i of an ensemble runs the system with the integer parameter ``seed_parameter``
 (default ``building.seed``, the noise seed of the BuildingSway FMU) set to ``seed + i``.
 Samples are grouped in blocks of ``block_size``; every block gives a
-:class:`~building_sway.stats.RunningMoments` of the recorded outputs, and the blocks are
-reduced over the fixed binary tree of :class:`~building_sway.stats.PairwiseReduction`, so
+:class:`~building_sway.montecarlo.stats.RunningMoments` of the recorded outputs, and the blocks are
+reduced over the fixed binary tree of :class:`~building_sway.montecarlo.stats.PairwiseReduction`, so
 the statistics are bit-identical whatever the number of worker processes. The result is the
-same :class:`~building_sway.stats.EnsembleStatistics` as the in-process Monte Carlo engine
-(:func:`building_sway.montecarlo.run_montecarlo`), with ``labels`` naming the statistics
+same :class:`~building_sway.montecarlo.stats.EnsembleStatistics` as the in-process Monte Carlo engine
+(:func:`building_sway.montecarlo.engine.run_montecarlo`), with ``labels`` naming the statistics
 columns (for the standard system by default the engine's state labels q1, q1_dot, uM,
 uM_dot, v0, v0_dot, X).
 
@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import range_error
-from ..stats import EnsembleStatistics, PairwiseReduction, RunningMoments
+from ..montecarlo.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 from .master import Master, MasterConfig
 from .system import load_system
 
@@ -188,9 +188,9 @@ def _work(blocks: list[int]):
 
 def run_blocks(path: str | os.PathLike, config: EnsembleConfig, blocks) -> list:
     """Run the given blocks in this process (the chunk function for other back-ends, e.g.
-    ``building_sway.parallel``): ``[(block, RunningMoments, n_failed, first_failure)]``,
+    ``building_sway.ensemble.runs``): ``[(block, RunningMoments, n_failed, first_failure)]``,
     ``first_failure`` = ``(time, sample, message)`` or None. Reduce the moments with a
-    :class:`~building_sway.stats.PairwiseReduction` keyed by block and finish with
+    :class:`~building_sway.montecarlo.stats.PairwiseReduction` keyed by block and finish with
     :func:`ensemble_statistics` (after :func:`plan_ensemble`)."""
     runner = _Runner(str(path), config)
     try:
@@ -238,7 +238,7 @@ def plan_ensemble(path: str | os.PathLike, config: EnsembleConfig) -> EnsemblePl
 def ensemble_statistics(moments: RunningMoments, plan: EnsemblePlan, config: EnsembleConfig,
                         *, n_failed: int = 0, first_failure: tuple | None = None
                         ) -> EnsembleStatistics:
-    """The :class:`~building_sway.stats.EnsembleStatistics` of the reduced block statistics
+    """The :class:`~building_sway.montecarlo.stats.EnsembleStatistics` of the reduced block statistics
     (``first_failure``: ``(time, sample, message)`` of the earliest failed sample)."""
     mc = config.master
     if first_failure is None:

@@ -60,19 +60,16 @@ import math
 
 import numpy as np
 
+from ..errors import AttemptFailed, RunStopped
 from .coupling import Coupler
 from .recorder import Recorder
-from .stepping import Stop, _fail, check_divergence, progress_bar, squared_limit
+from .stepping import _fail, check_divergence, progress_bar, squared_limit
 
 __all__ = ["run_global_error_control", "ORDER_BAND", "TARGET", "AGREE"]
 
 ORDER_BAND = 0.35  # accepted |log2(max|y_2h - y_4h| / max|y_h - y_2h|) - p|
 TARGET = 0.9  # a repeated attempt aims at this fraction of the tolerance
 AGREE = 0.5  # chains this close (relative) when one passes output_limit: the system diverges
-
-
-class _Failed(Exception):
-    """Ends one attempt early (a discard, or a diverging 2h/4h chain): halve h."""
 
 
 def _first_step(total: int, big: int) -> int:
@@ -104,7 +101,7 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
             try:
                 worst, (spread, ratio) = _attempt(coupler, recorder, estimates, cfg, stats,
                                                   start, m)
-            except _Failed as why:
+            except AttemptFailed as why:
                 record = {"step_s": m * tick, "why": str(why.args[0])}
                 attempts.append(record)
                 mismatches.clear()
@@ -127,7 +124,7 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
                     if m >> jump < 1:
                         finest = worst / m ** (p + 1)  # predicted at h = one tick
                         if finest > 1.0:
-                            raise Stop(
+                            raise RunStopped(
                                 f"global error control: tol = {cfg.error_control:g} needs a "
                                 f"step of about "
                                 f"{m * tick * (TARGET / worst) ** (1 / (p + 1)):.3g} s, below "
@@ -139,7 +136,7 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
                     return cfg.t_start + total * tick
                 action = f"repeated with h / {2 ** jump}"
             if m == 1:
-                raise Stop(f"global error control: the step cannot be halved below "
+                raise RunStopped(f"global error control: the step cannot be halved below "
                            f"{tick:.3g} s (max_halvings = {cfg.max_halvings}); "
                            f"{record['why']}", recorder.last_time)
             coupler.warnings.append(f"global error control, h = {m * tick:.6g} s: "
@@ -152,7 +149,7 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
 
 
 def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
-    """Raise :class:`Stop` when the attempts in a row failing the order check show that
+    """Raise :class:`RunStopped` when the attempts in a row failing the order check show that
     halving h will not help: the same other order twice (within 0.2), or three whose
     distances from p do not shrink."""
     p_hat = mismatches[-1][0]
@@ -170,15 +167,15 @@ def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
     else:
         hint = ("the results do not converge as the communication step shrinks (an FMU "
                 "drawing random numbers per step?)")
-    raise Stop(f"global error control: the error does not behave as h^{p} (error_order = "
+    raise RunStopped(f"global error control: the error does not behave as h^{p} (error_order = "
                f"{p}): max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}; measured orders "
                f"{orders}; {hint} (or the tolerance is at the round-off level of the "
                "outputs)", t_last)
 
 
-def _diverges(stop: Stop, agree: float) -> Stop:
+def _diverges(stop: RunStopped, agree: float) -> RunStopped:
     """The run's end for a system that diverges whatever the step (see the docstring)."""
-    return Stop(f"{stop.args[0]}; the h and 2h chains agreed within {100 * agree:.2g} % "
+    return RunStopped(f"{stop.args[0]}; the h and 2h chains agreed within {100 * agree:.2g} % "
                 "before: the system itself grows, a smaller step would not help", stop.args[1])
 
 
@@ -189,10 +186,10 @@ def _check_limit(coupler: Coupler, values: np.ndarray, t: float, limit: float,
     if not (values @ values <= squared_limit(limit)):
         try:
             check_divergence(coupler, t, limit, values, what="the extrapolation of ")
-        except Stop as stop:
+        except RunStopped as stop:
             if agree <= AGREE:
                 raise _diverges(stop, agree) from None
-            raise _Failed(f"{stop.args[0]} (the h and 2h chains differ by "
+            raise AttemptFailed(f"{stop.args[0]} (the h and 2h chains differ by "
                           f"{100 * agree:.3g} %)") from None
 
 
@@ -239,13 +236,13 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                     if fail:
                         if fail[2] != 2:  # error, fatal, pending: no retry
                             raise _fail(fail, t0 + a * tick)
-                        raise _Failed(f"{fail[0].name}: fmi2Discard at t = "
+                        raise AttemptFailed(f"{fail[0].name}: fmi2Discard at t = "
                                       f"{t0 + a * tick:.9g} s (step {size * tick:.6g} s)")
                     if not (y @ y <= lim2):
                         try:
                             check_divergence(coupler, t0 + (a + size) * tick,
                                              cfg.output_limit)
-                        except Stop as stop:
+                        except RunStopped as stop:
                             diverged[level] = stop
                             break
                     if level < 2 and j == (1 >> level):  # at n + 2m
@@ -261,7 +258,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                 level = min(diverged)
                 if level == 0 and agree <= AGREE:
                     raise _diverges(diverged[0], agree)
-                raise _Failed(f"the {2 ** level}h chain: {diverged[level].args[0]}")
+                raise AttemptFailed(f"the {2 ** level}h chain: {diverged[level].args[0]}")
             y0, y1, y2 = ends
             d01, d12 = y0 - y1, y1 - y2
             r_h = y0 + d01 / r1
@@ -273,7 +270,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                 max12 = max(max12, float(np.max(np.abs(d12) * scale)))
                 agree = float(np.max(np.abs(d01)) / np.max(np.abs(y0)))
             if not math.isfinite(err):
-                raise _Failed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
+                raise AttemptFailed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
             worst = max(worst, err)
             np.maximum(est_max, est, out=est_max)
             if (n + 2 * m) % every == 0:

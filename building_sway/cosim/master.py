@@ -81,13 +81,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ParameterError, SystemFileError
+from ..errors import FMIStatusError, ParameterError, RunStopped, SystemFileError
 from ..params import range_error
 from .coupling import Coupler
 from .extrapolation import run_global_error_control
 from .recorder import Recorder
-from .slave import FMIStatusError, Slave, claim_logger
-from .stepping import Stop, check_divergence, run_error_control, run_fixed
+from .slave import Slave, claim_logger
+from .stepping import check_divergence, run_error_control, run_fixed
 from .system import System, load_system
 
 __all__ = ["ALGORITHMS", "ERROR_ESTIMATES", "MasterConfig", "CosimResult", "Master", "run_cosim"]
@@ -495,7 +495,7 @@ class Master:
             t_reached = loop(coupler, recorder, cfg, stats)
             message = (f"{stats['n_steps']} steps to t = {t_reached:.9g} s ({cfg.algorithm}"
                        + _control_note(cfg, stats) + ")")
-        except Stop as stop:
+        except RunStopped as stop:
             success, message = False, str(stop.args[0])
             t_reached = stop.args[1]
         except FMIStatusError as exc:

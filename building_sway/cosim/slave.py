@@ -27,7 +27,7 @@ import weakref
 from collections import deque
 from ctypes import byref
 
-from ..errors import FMUError
+from ..errors import FMIStatusError, FMUError
 from .system import ComponentModel
 
 __all__ = ["STATUS_NAMES", "FMIStatusError", "Slave", "LOGGER_NAME", "claim_logger"]
@@ -77,28 +77,6 @@ def claim_logger() -> None:
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = _dispatcher()
     addLoggerProxy(byref(callbacks))
-
-
-class FMIStatusError(FMUError):
-    """An FMI call returned fmi2Discard, fmi2Error, fmi2Fatal or fmi2Pending.
-
-    Attributes: ``component``, ``function`` (e.g. ``"fmi2DoStep"``), ``status`` (int),
-    ``time`` [s] (or None), ``fmu_messages`` (the FMU's recent log messages).
-    """
-
-    def __init__(self, component: str, function: str, status: int, time: float | None,
-                 fmu_messages: tuple[str, ...] = (), note: str = ""):
-        self.component, self.function, self.status = component, function, int(status)
-        self.time, self.fmu_messages = time, tuple(fmu_messages)
-        when = "" if time is None else f" at t = {time:.9g} s"
-        text = (f"component {component!r} returned {STATUS_NAMES.get(status, status)} in "
-                f"{function}{when}")
-        if note:
-            text += f" ({note})"
-        if fmu_messages:  # first lines only (the full messages are in fmu_messages)
-            text += "; FMU log: " + " | ".join(m.strip().splitlines()[0] if m.strip() else ""
-                                               for m in fmu_messages[-3:])
-        super().__init__(text)
 
 
 class Slave:
@@ -172,7 +150,8 @@ class Slave:
         elif status >= 3:
             self.state = "error"
         return FMIStatusError(self.name, function, status, time,
-                              self.recent_messages(1) or self.recent_messages(0), note)
+                              self.recent_messages(1) or self.recent_messages(0), note,
+                              status_name=STATUS_NAMES.get(status, str(status)))
 
     def warned(self, function: str, time: float | None) -> str:
         """Count and log a warning status; returns its text for the result."""

@@ -22,8 +22,9 @@ from typing import Mapping
 
 from ..errors import ParameterError
 from ..params import Parameters
-from .ssp import ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, \
-    SystemDescription, write_ssp
+from .ssp import (
+    ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
+)
 
 __all__ = ["SWAY_SIGNALS", "MODES", "standard_labels", "standard_description",
            "write_standard_system"]

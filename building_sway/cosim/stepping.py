@@ -4,7 +4,7 @@ Both loops run on the integer tick grid of :mod:`building_sway.cosim.master` (t 
 n * tick, tick = step / 2**max_halvings) with a stepper from
 :class:`~building_sway.cosim.coupling.Coupler` (Jacobi or Gauss-Seidel), record at the
 output points through a :class:`~building_sway.cosim.recorder.Recorder`, check every
-accepted step for divergence, and raise :class:`Stop` (divergence, step underflow) or
+accepted step for divergence, and raise :class:`RunStopped` (divergence, step underflow) or
 :class:`~building_sway.cosim.slave.FMIStatusError` (an FMU failure) to end a run early.
 """
 
@@ -17,9 +17,9 @@ import numpy as np
 
 from .coupling import Coupler
 from .recorder import Recorder
-from .slave import FMIStatusError
+from ..errors import FMIStatusError, RunStopped
 
-__all__ = ["Stop", "run_fixed", "run_error_control", "check_divergence", "squared_limit",
+__all__ = ["RunStopped", "run_fixed", "run_error_control", "check_divergence", "squared_limit",
            "progress_bar"]
 
 
@@ -29,10 +29,6 @@ LEARNED_GROWTH_STEPS = 32  # accepted steps a measured error growth is used for
 def squared_limit(limit: float) -> float:
     """Bound on y @ y for the quick divergence test (a full test follows when exceeded)."""
     return limit * limit if limit < 1e154 else sys.float_info.max
-
-
-class Stop(Exception):
-    """Ends a run early: ``Stop(message, time)``."""
 
 
 def progress_bar(enabled: bool | None, total: int):
@@ -47,7 +43,7 @@ def progress_bar(enabled: bool | None, total: int):
 
 def check_divergence(coupler: Coupler, t: float, limit: float, values=None,
                      what: str = "") -> None:
-    """Raise :class:`Stop` naming the first output that is non-finite or exceeds ``limit``
+    """Raise :class:`RunStopped` naming the first output that is non-finite or exceeds ``limit``
     (in ``values``, laid out as ``coupler.Y``, default ``coupler.Y`` itself; ``what``
     qualifies the value in the message)."""
     y = coupler.Y if values is None else values
@@ -55,7 +51,7 @@ def check_divergence(coupler: Coupler, t: float, limit: float, values=None,
     if np.any(bad):
         i = int(np.argmax(bad))
         comp, var = next(k for k, j in coupler.y_index.items() if j == i)
-        raise Stop(f"diverged at t = {t:.9g} s: {what}{comp}.{var} = {float(y[i])!r} exceeds "
+        raise RunStopped(f"diverged at t = {t:.9g} s: {what}{comp}.{var} = {float(y[i])!r} exceeds "
                    f"output_limit = {limit:g} (or is not finite)", t)
 
 
@@ -176,7 +172,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                 m *= 2
             grow = False
             if m < 2:
-                raise Stop(f"error control: the step cannot be halved below {tick:.3g} s "
+                raise RunStopped(f"error control: the step cannot be halved below {tick:.3g} s "
                            f"(max_halvings = {levels}) at t = {t0 + n * tick:.9g} s",
                            t0 + n * tick)
             t = t0 + n * tick

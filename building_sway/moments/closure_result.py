@@ -1,6 +1,6 @@
 """The result of a moment closure and its consistency checks.
 
-:class:`ClosureResult` is a :class:`building_sway.linearization.MomentResult` (same ``times``,
+:class:`ClosureResult` is a :class:`building_sway.moments.linearization.MomentResult` (same ``times``,
 ``labels``, ``means``, ``covariances``, ``mean()``, ``variance()``, ... so the CLI and the
 report treat every method alike) that also carries the central moments of orders 2..K in the
 closure's own coordinates.
@@ -45,7 +45,7 @@ PSD_TOLERANCE = 1e-4
 class ClosureResult(MomentResult):
     """Moments of a cumulant-neglect closure.
 
-    The fields of :class:`~building_sway.linearization.MomentResult` (``means`` and
+    The fields of :class:`~building_sway.moments.linearization.MomentResult` (``means`` and
     ``covariances`` in the model's coordinates; ``route`` holds the closure method, e.g.
     ``"cumulant4"``, ``method`` the integrator, ``B`` is None), and:
 
@@ -54,7 +54,7 @@ class ClosureResult(MomentResult):
     order : int
         Closure order K.
     coordinates : str
-        ``"original"`` (the state (3.5)) or ``"quasi_static"`` (:mod:`building_sway.car_frame`).
+        ``"original"`` (the state (3.5)) or ``"quasi_static"`` (:mod:`building_sway.moments.car_frame`).
     moment_labels : tuple of str
         Labels of the closure's coordinates (equal to ``labels`` for "original").
     monomials : tuple of tuple of int

@@ -35,11 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-try:  # plain Python kernels that numba may compile into its callers
-    from numba.extending import register_jitable as _jitable
-except ImportError:  # pragma: no cover - numba is a dependency
-    def _jitable(fn):
-        return fn
+from ..jit import jitable
 
 __all__ = [
     "RULES",
@@ -143,7 +139,7 @@ def psd_factor(cov, *, check: bool = True) -> np.ndarray:
     return v * np.sqrt(np.maximum(w, 0.0))[..., None, :]
 
 
-@_jitable
+@jitable
 def psd_factor_into(cov, out):
     """Compiled-path twin of :func:`psd_factor` for one matrix: fill ``out`` (n, n) with
     S = V diag(sqrt(max(w, 0))), S S^T = ``cov`` (n, n); returns ``out``. No check."""
@@ -156,7 +152,7 @@ def psd_factor_into(cov, out):
     return out
 
 
-@_jitable
+@jitable
 def rule_points_into(mean, factor, unit_points, out):
     """Cubature points mu + S xi_k for one Gaussian: ``out[k, :] = mean + factor @ unit_points[k]``.
 

@@ -5,11 +5,11 @@ A run is a list of *chunks* (seed blocks of a Monte Carlo ensemble, parameter po
 sweep), each computed by a pure function of its arguments. A :class:`Backend` maps that
 function over the chunks and yields ``(chunk index, result)`` as chunks finish, in any
 order; :func:`run_chunked` stores each finished chunk in a
-:class:`~building_sway.resultstore.ResultStore` (when given), skips chunks already stored
+:class:`~building_sway.ensemble.resultstore.ResultStore` (when given), skips chunks already stored
 (resume), reports progress and hands every result to a consumer. Results never depend on the
 back-end, the number of workers or the chunking: a Monte Carlo chunk's random numbers come
 from its blocks' ``SeedSequence(seed, spawn_key=(k,))`` and its statistics merge over a fixed
-binary tree (:class:`~building_sway.stats.PairwiseReduction`), bit for bit.
+binary tree (:class:`~building_sway.montecarlo.stats.PairwiseReduction`), bit for bit.
 
 Back-ends
 ---------
@@ -28,8 +28,8 @@ Ensembles: :func:`montecarlo_ensemble` (the Monte Carlo engine's ``run_chunk``) 
 :func:`cosim_ensemble` (``building_sway.cosim.ensemble.run_blocks``), both bit-identical to
 their in-process counterparts and resumable from a results directory.
 
-This module is the public face: the back-ends live in :mod:`building_sway.backends`, the
-chunk driver, progress and chunk plans in :mod:`building_sway.chunking`; both are
+This module is the public face: the back-ends live in :mod:`building_sway.ensemble.backends`, the
+chunk driver, progress and chunk plans in :mod:`building_sway.ensemble.chunking`; both are
 re-exported here.
 """
 
@@ -40,11 +40,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .backends import (DEFAULT_CONNECT_TIMEOUT, LOCAL_CLUSTER_CONFIG, Backend,  # noqa: F401
-                       DaskBackend, InProcessBackend, make_backend)
-from .chunking import (DEFAULT_BLOCKS_PER_CHUNK, ChunkedRun, Progress,  # noqa: F401
-                       auto_chunk_plan, balanced_ranges, chunk_ranges, run_chunked)
-from .errors import ParameterError
+from .backends import (
+    DEFAULT_CONNECT_TIMEOUT, LOCAL_CLUSTER_CONFIG, Backend, DaskBackend, InProcessBackend,
+    make_backend,
+)
+from .chunking import (
+    DEFAULT_BLOCKS_PER_CHUNK, ChunkedRun, Progress, auto_chunk_plan, balanced_ranges,
+    chunk_ranges, run_chunked,
+)
+from ..errors import ParameterError
 
 __all__ = ["DEFAULT_CONNECT_TIMEOUT", "DEFAULT_BLOCKS_PER_CHUNK", "LOCAL_CLUSTER_CONFIG",
            "Backend", "InProcessBackend", "DaskBackend", "make_backend", "Progress",
@@ -57,8 +61,8 @@ __all__ = ["DEFAULT_CONNECT_TIMEOUT", "DEFAULT_BLOCKS_PER_CHUNK", "LOCAL_CLUSTER
 class EnsembleRun:
     """A chunked Monte Carlo ensemble: the statistics and how they were obtained.
 
-    ``statistics``: :class:`~building_sway.stats.EnsembleStatistics` (bit-identical to the
-    in-process :func:`~building_sway.montecarlo.run_montecarlo` with the same seed, samples
+    ``statistics``: :class:`~building_sway.montecarlo.stats.EnsembleStatistics` (bit-identical to the
+    in-process :func:`~building_sway.montecarlo.engine.run_montecarlo` with the same seed, samples
     and settings); ``run``: :class:`ChunkedRun`; ``results_dir``: the result store's folder
     or None; ``messages``: what the store found on resuming (missing, recomputed chunks).
     """
@@ -89,7 +93,7 @@ def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, se
     params : Parameters, optional
         Default: the paper's case.
     n_samples, seed : int
-        As :func:`~building_sway.montecarlo.run_montecarlo`.
+        As :func:`~building_sway.montecarlo.engine.run_montecarlo`.
     settings : MonteCarloSettings, optional
         Step, end time, output step, block size.
     backend : Backend, optional
@@ -109,8 +113,8 @@ def montecarlo_ensemble(params=None, *, n_samples: int = 1000, seed: int = 0, se
         On resume, recompute chunks whose file fails its checksum instead of refusing.
     progress : see :func:`run_chunked`.
     """
-    from . import montecarlo as mc
-    from .params import Parameters
+    from ..montecarlo import engine as mc
+    from ..params import Parameters
     from .resultstore import ResultStore, decode_chunk_result, encode_chunk_result
 
     params = Parameters() if params is None else params
@@ -160,7 +164,7 @@ def _cosim_identity(path: Path, config) -> dict:
     cfg.get("master", {}).pop("progress", None)
     cfg = json.loads(json.dumps(cfg, default=repr))
     code = hashlib.sha256()  # the master and ensemble code (the rest: resultstore.code_version)
-    for f in sorted((Path(__file__).resolve().parent / "cosim").glob("*.py")):
+    for f in sorted((Path(__file__).resolve().parents[1] / "cosim").glob("*.py")):
         code.update(f.name.encode() + b"\0" + f.read_bytes())
     return {"kind": "cosim-ensemble", "system_sha256": h.hexdigest(), "config": cfg,
             "cosim_source_sha256": code.hexdigest()}
@@ -180,9 +184,9 @@ def cosim_ensemble(path, config, *, backend: Backend | None = None,
     :func:`montecarlo_ensemble`; the identity of a stored run is the SHA-256 of the system
     file(s) and the ensemble settings.
     """
-    from .cosim import ensemble as ce
+    from ..cosim import ensemble as ce
     from .resultstore import ResultStore, decode_cosim_chunk, encode_cosim_chunk
-    from .stats import PairwiseReduction
+    from ..montecarlo.stats import PairwiseReduction
 
     path = Path(path)
     plan = ce.plan_ensemble(path, config)  # validate here, before any worker starts

@@ -31,14 +31,14 @@ Exceedance of a clearance C (|v_mid| > C at some time of the run):
   with its binomial standard error sqrt(p (1 - p) / n). The per-path maxima come from the
   Monte Carlo engine's own compiled block kernel called one path at a time with the
   block's generator: the same random numbers and
-  scheme as :func:`building_sway.montecarlo.run_montecarlo`
-  (:func:`building_sway.montecarlo.simulate_paths`), about 1.4x slower per sample.
+  scheme as :func:`building_sway.montecarlo.engine.run_montecarlo`
+  (:func:`building_sway.montecarlo.engine.simulate_paths`), about 1.4x slower per sample.
 
 Sweeps
 ------
 :func:`run_sweep` evaluates these quantities on the Cartesian grid of ``NAME=START:STOP:COUNT``
 axes (:func:`parse_axis`) over any numeric parameter, chunked over a
-:mod:`building_sway.parallel` back-end and optionally stored for resumption. Monte Carlo
+:mod:`building_sway.ensemble.runs` back-end and optionally stored for resumption. Monte Carlo
 point i, block k draws from ``SeedSequence(seed, spawn_key=(i, k))``
 (``common_random_numbers``: ``(k,)`` for every point, the blocks of the ``montecarlo``
 command).
@@ -55,11 +55,11 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 from scipy.special import ndtr
 
-from . import model
-from .errors import ParameterError
-from .params import Parameters, field_info, range_error, resolve_name
-from .profile import TravelProfile
-from .stats import PairwiseReduction, RunningMoments
+from .. import model
+from ..errors import ParameterError
+from ..params import Parameters, field_info, range_error, resolve_name
+from ..profile import TravelProfile
+from ..montecarlo.stats import PairwiseReduction, RunningMoments
 
 __all__ = ["METHODS", "SweepAxis", "parse_axis", "sweep_points", "mid_span_maps",
            "upcrossing_rate", "Envelope", "ELResponse", "el_response", "PathChunk",
@@ -293,7 +293,7 @@ class ELResponse:
 
 def el_response(params: Parameters, times) -> ELResponse:
     """The :class:`ELResponse` of ``params`` on the output grid ``times`` [s] (from 0)."""
-    from .linearization import equivalent_linearization
+    from ..moments.linearization import equivalent_linearization
 
     times = np.asarray(times, dtype=float)
     res = equivalent_linearization(params, times=times)
@@ -345,9 +345,9 @@ def path_chunk(params: Parameters, blocks: Iterable[int], *, seed: int, n_sample
     :class:`PathChunk` (a pure chunk function).
 
     Block k draws from ``SeedSequence(seed, spawn_key=spawn_prefix + (k,))``; with the empty
-    prefix these are the paths of :func:`building_sway.montecarlo.run_montecarlo`.
+    prefix these are the paths of :func:`building_sway.montecarlo.engine.run_montecarlo`.
     """
-    from . import montecarlo as mc
+    from ..montecarlo import engine as mc
 
     settings = mc.MonteCarloSettings() if settings is None else settings
     n_samples, seed = mc._validate_run(n_samples, seed)
@@ -403,7 +403,7 @@ class MCResponse:
 def mc_response(chunk: PathChunk, params: Parameters, *, seed: int, n_samples: int,
                 settings=None) -> MCResponse:
     """The :class:`MCResponse` of all blocks of an ensemble (merged :func:`path_chunk`\\ s)."""
-    from . import montecarlo as mc
+    from ..montecarlo import engine as mc
 
     settings = mc.MonteCarloSettings() if settings is None else settings
     moments = chunk.moments.result()
@@ -428,8 +428,8 @@ def mc_design_response(params: Parameters, *, n_samples: int = 1000, seed: int =
                        progress=None) -> MCResponse:
     """:class:`MCResponse` of ``params`` with the blocks of the ``montecarlo`` command
     (``SeedSequence(seed, spawn_key=(k,))``), chunked over a back-end (default in-process)."""
-    from . import montecarlo as mc
-    from .parallel import chunk_ranges, run_chunked
+    from ..montecarlo import engine as mc
+    from .runs import chunk_ranges, run_chunked
 
     settings = mc.MonteCarloSettings() if settings is None else settings
     n_samples, seed = mc._validate_run(n_samples, seed)
@@ -449,8 +449,8 @@ def point_metrics(params: Parameters, *, method: str, clearance: float, settings
                   spawn_prefix: tuple[int, ...] = ()) -> dict[str, float]:
     """Design quantities of one configuration: peaks (with ``_el`` / ``_mc`` suffixes),
     exceedance probabilities, resonance passage (``t_resonance`` [s], ``L_resonance`` [m])."""
-    from . import montecarlo as mc
-    from .frequencies import crossing
+    from ..montecarlo import engine as mc
+    from ..frequencies import crossing
 
     settings = mc.MonteCarloSettings() if settings is None else settings
     cross = crossing(params, t_end=settings.t_end)
@@ -492,7 +492,7 @@ class SweepResult:
 
     ``columns``: ``{name: (n_points,) array}``: ``point``, the swept parameters (field
     names), ``clearance``, then :func:`point_metrics`' quantities. ``run``: the
-    :class:`~building_sway.parallel.ChunkedRun`.
+    :class:`~building_sway.ensemble.runs.ChunkedRun`.
     """
 
     axes: tuple[SweepAxis, ...]
@@ -538,14 +538,14 @@ def run_sweep(base: Parameters | None, axes: Sequence[SweepAxis], *, clearance: 
     settings : MonteCarloSettings, optional
         Output grid of both methods (and the Monte Carlo step); default every 1/28 s to 60 s.
     backend, results, resume, recompute_corrupt, progress
-        As :func:`building_sway.parallel.montecarlo_ensemble`.
+        As :func:`building_sway.ensemble.runs.montecarlo_ensemble`.
     points_per_chunk : int, optional
         Default 4 points (EL) or 1 (Monte Carlo).
     common_random_numbers : bool
         Use the same random numbers at every point (smoother maps, correlated errors).
     """
-    from . import montecarlo as mc
-    from .parallel import chunk_ranges, run_chunked
+    from ..montecarlo import engine as mc
+    from .runs import chunk_ranges, run_chunked
     from .resultstore import ResultStore, decode_arrays, encode_arrays
 
     base = Parameters() if base is None else base

@@ -3,12 +3,12 @@
 For any SDE dY = c(Y; coef) dt + G dW with c polynomial in (Y, coef) and G constant:
 
 * :func:`closure_tables` reads the drift's polynomial structure off a kernel
-  (:class:`~building_sway.polydrift.PolynomialDrift`) and precomputes the closed moment
-  equations (M.1)-(M.2) of :mod:`building_sway.moment_system`;
+  (:class:`~building_sway.moments.polydrift.PolynomialDrift`) and precomputes the closed moment
+  equations (M.1)-(M.2) of :mod:`building_sway.moments.moment_system`;
 * :func:`integrate_closure` integrates them (compiled Dormand-Prince 5(4) of
-  :mod:`building_sway.ode` for constant coefficients, scipy ``solve_ivp`` for coefficients
+  :mod:`building_sway.moments.ode` for constant coefficients, scipy ``solve_ivp`` for coefficients
   given as a Python function of time), restarting at breakpoints, and returns a checked
-  :class:`~building_sway.closure_result.ClosureResult`;
+  :class:`~building_sway.moments.closure_result.ClosureResult`;
 * :func:`stationary_closure` solves dz/dt = 0 for constant coefficients.
 
 Error norm: mixed, ``err_i / (atol_i + rtol |z_i|)`` with ``atol_i = atol * prod_k
@@ -16,7 +16,7 @@ s_k^alpha_k`` for the moment E[Z^alpha] (and ``atol * s_k`` for the mean of Y_k)
 dimensionless, relative to the state scales s_k.
 
 The cable-car system (coefficients from the travel profile inside the compiled right-hand
-side) is :func:`building_sway.closure.moment_closure`.
+side) is :func:`building_sway.moments.closure.moment_closure`.
 """
 
 from __future__ import annotations
@@ -26,14 +26,16 @@ import math
 from pathlib import Path
 from typing import Callable, Sequence
 
-import numba
 import numpy as np
 
+from .. import jit
 from . import moment_system, ode, polydrift
 from .closure_result import ClosureResult, first_covariance_failure, realizability
-from .errors import IntegrationError
+from ..errors import IntegrationError
 from .moment_system import ClosureTables, build_tables, closure_rates_packed
-from .params import range_error
+from ..params import range_error
+
+numba = jit.require_numba()
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rates", "atol_vector",
            "assemble_result", "integrate_scipy", "integrate_closure", "stationary_closure",

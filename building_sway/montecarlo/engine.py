@@ -3,7 +3,7 @@
 State (Eq. 3.5 for N modes): y = [q_1..q_N, q_1'..q_N', u_M, u_M', v0, v0', X]. Each sample
 path starts with the rope and the car at rest and the sway filter at the deterministic
 ``sway.initial_state`` (MODEL.md section 3); the statistics per output time are streamed
-into :class:`~building_sway.stats.RunningMoments`, so memory does not grow with the samples.
+into :class:`~building_sway.montecarlo.stats.RunningMoments`, so memory does not grow with the samples.
 
 Scheme (one step [t_k, t_k + h])
 --------------------------------
@@ -39,7 +39,7 @@ default h = 1/28 s gives omega_M h = 2.27. Larger steps are rejected (the paper'
 Seeding: samples are grouped in blocks of ``block_size``; block k draws from
 ``numpy.random.SeedSequence(seed, spawn_key=(k,))`` (the k-th child of
 ``SeedSequence(seed).spawn``), its samples one after the other. Block statistics are reduced
-over a fixed binary tree (:class:`~building_sway.stats.PairwiseReduction`), so a run is
+over a fixed binary tree (:class:`~building_sway.montecarlo.stats.PairwiseReduction`), so a run is
 bit-identical however its blocks are split into chunks, threads or Dask tasks.
 :func:`run_chunk` is the pure chunk function for such back-ends.
 """
@@ -54,14 +54,15 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
-import numba
 import numpy as np
 
-from . import _jit, model, sway
-from .errors import ParameterError
-from .params import Parameters, range_error
-from .profile import TravelProfile
+from .. import jit, model, sway
+from ..errors import ParameterError
+from ..params import Parameters, range_error
+from ..profile import TravelProfile
 from .stats import EnsembleStatistics, PairwiseReduction, RunningMoments
+
+numba = jit.require_numba()
 
 __all__ = ["DEFAULT_DT", "DEFAULT_BLOCK_SIZE", "RK4_STABILITY_LIMIT", "MonteCarloSettings",
            "DrivenSystem", "ChunkResult", "StepAccuracy", "building_system",
@@ -207,7 +208,7 @@ def _kernel_any(rng, n_paths, coef, phi, lq, n_sub, out_map, x0, z0, h, out_ever
 
 def _stamp_caches() -> None:
     """Key the kernels' disk caches on model.py too (it is compiled into them), see _jit."""
-    _jit.stamp_caches((_kernel_n1, _kernel_any), (model, sys.modules[__name__]))
+    jit.stamp_caches((_kernel_n1, _kernel_any), (model, sys.modules[__name__]))
 
 
 def make_block_kernel(drift, state_size: int):

@@ -10,7 +10,7 @@ integrated *exactly* over a communication step [t, t + h] with u held (zero-orde
     x(t + h) = exp(-a h) x(t) + (1 - exp(-a h)) k u / a                            (2)
 
 so that a master coupling two of them reproduces the closed-form discrete recursion of
-:mod:`building_sway.cosim.linear_pair` to round-off.
+:mod:`building_sway.testing.linear_pair` to round-off.
 
 :func:`build_linear_lag_fmu`
     The lag as a pythonfmu 0.7.0 FMU (Python slave). Parameter ``max_step`` [s] (> 0) makes
@@ -189,7 +189,7 @@ def build_linear_lag_fmu(out_path: str | os.PathLike, *, can_get_and_set_state: 
 # --- C probe ------------------------------------------------------------------------------------
 
 _PROBE_C = r"""
-/* Probe FMU (building_sway.cosim.probe_fmus): FMI 2.0 co-simulation, a first-order lag that
+/* Probe FMU (building_sway.testing.probe_fmus): FMI 2.0 co-simulation, a first-order lag that
  * can fail on purpose. Needs only the C library and fmi2_min.h (shipped with it). */
 #include <math.h>
 #include <stdio.h>
@@ -430,8 +430,8 @@ EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, f
 
 _PROBE_MD = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="Probe" guid="{guid}"
-    description="First-order lag that can fail on purpose (building_sway.cosim.probe_fmus)"
-    generationTool="building_sway.cosim.probe_fmus" variableNamingConvention="flat"
+    description="First-order lag that can fail on purpose (building_sway.testing.probe_fmus)"
+    generationTool="building_sway.testing.probe_fmus" variableNamingConvention="flat"
     numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="Probe" needsExecutionTool="false"
       canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false"

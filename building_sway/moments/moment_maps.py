@@ -1,7 +1,7 @@
 """Mean and covariance of a polynomial map Y = Psi(Ytil) from the central moments of Ytil.
 
 With Ytil = mu + Z and Psi_i(Ytil) = sum_gamma a_{i,gamma} Ytil^gamma (a
-:class:`~building_sway.polydrift.PolynomialDrift` read off a map kernel), re-expand about the
+:class:`~building_sway.moments.polydrift.PolynomialDrift` read off a map kernel), re-expand about the
 mean, Psi_i = sum_beta p_{i,beta} Z^beta with p_{i,beta} = sum_{gamma >= beta} a_{i,gamma}
 binom(gamma, beta) mu^(gamma - beta). Then, exactly,
 
@@ -9,7 +9,7 @@ binom(gamma, beta) mu^(gamma - beta). Then, exactly,
     Cov[Y_i, Y_j] = sum_{beta, gamma != 0} p_{i,beta} p_{j,gamma} (M_{beta+gamma} - M_beta M_gamma)
 
 (M_0 = 1, M_{e_k} = 0): a map of degree 2 needs the central moments of Ytil up to order 4.
-Used to report the closure in quasi-static car coordinates (:mod:`building_sway.car_frame`)
+Used to report the closure in quasi-static car coordinates (:mod:`building_sway.moments.car_frame`)
 as means and covariances of the model's own state (3.5).
 """
 

@@ -3,7 +3,7 @@ back-end (storing and resuming through a result store), and the chunk plans.
 
 Results never depend on the back-end, the number of workers or the chunking: a Monte Carlo
 chunk's random numbers come from its blocks' ``SeedSequence(seed, spawn_key=(k,))`` and its
-statistics merge over a fixed binary tree (:class:`~building_sway.stats.PairwiseReduction`),
+statistics merge over a fixed binary tree (:class:`~building_sway.montecarlo.stats.PairwiseReduction`),
 bit for bit.
 """
 
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 from .backends import Backend, InProcessBackend, _positive_int
-from .params import range_error
+from ..params import range_error
 
 __all__ = ["DEFAULT_BLOCKS_PER_CHUNK", "Progress", "ChunkedRun", "run_chunked",
            "auto_chunk_plan", "balanced_ranges", "chunk_ranges"]

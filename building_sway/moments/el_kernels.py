@@ -1,8 +1,8 @@
 """Compiled kernels of the equivalent linearization (Eqs. 4.3, 4.17-4.19).
 
 The right-hand sides of the moment equations (closed form (4.18) for N = 1, exact Gaussian
-cubature for any N) and the drivers that inline :func:`building_sway.ode.dopri5` over the
-pieces of the travel profile. Used by :mod:`building_sway.linearization`, which holds the
+cubature for any N) and the drivers that inline :func:`building_sway.moments.ode.dopri5` over the
+pieces of the travel profile. Used by :mod:`building_sway.moments.linearization`, which holds the
 public API; the disk caches are keyed on every file compiled in (:func:`stamp_caches`).
 """
 
@@ -11,11 +11,13 @@ from __future__ import annotations
 import math
 import sys
 
-import numba
 import numpy as np
-from numba.extending import register_jitable
 
-from . import _jit, gaussian, model, ode
+from ..jit import jitable
+from .. import jit, model
+from . import gaussian, ode
+
+numba = jit.require_numba()
 
 __all__ = ["closed_form_moments_into", "stamp_caches"]
 
@@ -71,7 +73,7 @@ def _pack_rates_into(ec, B, P, d, n, work, out):
 
 
 # --- route (a): closed form for N = 1, Eqs. (4.5) and (4.18) ------------------------------
-@register_jitable
+@jitable
 def closed_form_moments_into(coef, mu, P, ec, B):
     """E[c(Y)] (Eq. 4.5) and B = E[grad c] (Eq. 4.18) for N = 1 under N(mu, P).
 
@@ -170,7 +172,7 @@ def closed_form_moments_into(coef, mu, P, ec, B):
 
 
 # --- route (b): cubature on the model's drift and Jacobian (compiled, one Gaussian) -------
-@register_jitable
+@jitable
 def _cubature_moments_into(coef, mu, P, unit_points, weights, factor, points, f_val, j_val,
                            ec, B):
     """E[c] and E[grad c] by the exact cubature rule (``unit_points``, ``weights``)."""
@@ -192,7 +194,7 @@ def _cubature_moments_into(coef, mu, P, unit_points, weights, factor, points, f_
 
 
 # --- compiled right-hand sides and drivers -------------------------------------------------
-@register_jitable
+@jitable
 def _piece_kinematics(t, t_start, length, speed, accel):
     """(L, V, a) on one constant-acceleration piece of the travel profile (profile.Segment)."""
     tau = t - t_start
@@ -224,7 +226,7 @@ def _rhs_cubature(t, z, args, out):
     _pack_rates_into(ec, B, P, d, n, work, out)
 
 
-@register_jitable
+@jitable
 def _outputs(y_out, n):
     """Means (n_t, n) and symmetric covariances (n_t, n, n) from the packed output rows."""
     n_t = y_out.shape[0]
@@ -346,4 +348,4 @@ _CACHED = (_rhs_closed, _rhs_cubature, _run_closed, _run_cubature, _first_non_ps
 
 def stamp_caches() -> None:
     """Key the drivers' disk caches on model.py, gaussian.py and ode.py too."""
-    _jit.stamp_caches(_CACHED, (model, gaussian, ode, sys.modules[__name__]))
+    jit.stamp_caches(_CACHED, (model, gaussian, ode, sys.modules[__name__]))

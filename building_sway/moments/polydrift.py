@@ -2,7 +2,7 @@
 
 The drift c(Y, t) of the cable-car model (Eqs. 3.5-3.6, :func:`building_sway.model.drift_into`)
 is a polynomial of degree <= 3 in the state Y whose coefficients are polynomials (products of
-at most two entries; three in the car frame of :mod:`building_sway.car_frame`) in the packed
+at most two entries; three in the car frame of :mod:`building_sway.moments.car_frame`) in the packed
 coefficient vector ``coef`` (:func:`model.coefficient_offsets`; e.g. beta_r^(2) (2 zeta_f
 Omega0) multiplies v0' through v0'' = X - 2 zeta_f Omega0 v0' - Omega0^2 v0). Moment
 equations need that structure as a sparse table: for every drift component i and monomial
@@ -38,13 +38,9 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
-try:  # plain Python kernels that numba may compile into its callers
-    from numba.extending import register_jitable as _jitable
-except ImportError:  # pragma: no cover - numba is a dependency
-    def _jitable(fn):
-        return fn
+from ..jit import jitable
 
 __all__ = ["PolynomialDrift", "monomial_values_into", "monomial_power"]
 
@@ -128,7 +124,7 @@ class _Poly:
     __lt__ = __le__ = __gt__ = __ge__ = _refuse
 
 
-@_jitable
+@jitable
 def monomial_values_into(coef, term_slot, term_factor, term_coef, out):
     """Numeric monomial coefficients a_{i,gamma}(coef) of a :class:`PolynomialDrift`.
 
@@ -281,7 +277,7 @@ class PolynomialDrift:
 
         A slot is dropped when, at every coefficient vector in ``coef_samples`` (k, n_coef),
         |a_{i,gamma}| <= rel * sum_terms |f_term prod coef| (its terms cancel, as the rope's
-        cubic hardening and the car's relief of it do in :mod:`building_sway.car_frame`).
+        cubic hardening and the car's relief of it do in :mod:`building_sway.moments.car_frame`).
         The samples should span the coefficients the drift will see (e.g. points along the
         travel profile).
         """

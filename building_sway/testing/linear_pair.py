@@ -7,7 +7,7 @@ Continuous system (component i = 1, 2; u1 = y2, u2 = y1)::
 
 It is stable iff a1 a2 > k1 k2 (a_i > 0). Co-simulated with communication step h, each
 lag integrated exactly with its input held (zero-order hold, the FMUs of
-:mod:`building_sway.cosim.probe_fmus`)::
+:mod:`building_sway.testing.probe_fmus`)::
 
     x_i(t + h) = phi_i x_i(t) + gamma_i u_i,  phi_i = exp(-a_i h),
                                               gamma_i = (1 - exp(-a_i h)) k_i / a_i  (2)
@@ -39,8 +39,9 @@ from pathlib import Path
 import numpy as np
 
 from ..params import range_error
-from .ssp import ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, \
-    SystemDescription, write_ssp
+from ..cosim.ssp import (
+    ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
+)
 
 __all__ = ["LinearPair", "write_pair_system", "observed_growth", "PAIR_COMPONENTS"]
 
@@ -188,7 +189,7 @@ def write_pair_system(out_path: str | os.PathLike, fmu_path: str | os.PathLike,
     out_path : path
         ``.ssp`` file to write.
     fmu_path : path
-        A FMU with the variables of :data:`~building_sway.cosim.probe_fmus.LINEAR_LAG_VARIABLES`.
+        A FMU with the variables of :data:`~building_sway.testing.probe_fmus.LINEAR_LAG_VARIABLES`.
     pair : LinearPair
     x0 : (float, float)
         Initial states.
@@ -209,5 +210,5 @@ def write_pair_system(out_path: str | os.PathLike, fmu_path: str | os.PathLike,
         connections=(ConnectionSpec("lag2", "y", "lag1", "u"),
                      ConnectionSpec("lag1", "y", "lag2", "u")),
         stop_time=t_end, step=step,
-        description="two first-order lags in a loop (building_sway.cosim.linear_pair)")
+        description="two first-order lags in a loop (building_sway.testing.linear_pair)")
     return write_ssp(desc, out_path, files={source: fmu_path})

@@ -1,6 +1,9 @@
-"""Command-line commands of the co-simulation package (registered by ``building_sway.cli``).
+"""Sub-commands of the console script for FMUs and co-simulation.
 
 ``add_commands(subparsers)`` adds:
+
+``build-fmus [--out DIR] [--n-modes N]``
+    Build the project's FMUs (:mod:`building_sway.fmu`).
 
 ``system [--mode harmonic|narrowband] [--seed K] [--config F] [--set NAME=VALUE] [--modes N]
 [--step S] [--t-end S] --out FILE.ssp``
@@ -21,6 +24,10 @@ Bad input raises ``ParameterError``/``SystemFileError``; a failed run raises
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from ..errors import IntegrationError, ParameterError
+from .common import add_backend_options, params_from_args, run_on_backend
 
 __all__ = ["add_commands"]
 
@@ -44,6 +51,13 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 def add_commands(subparsers) -> None:
     """Register ``system``, ``cosim`` and ``cosim-ensemble`` on an argparse subparsers
     object (its ``parser_class`` is used for the sub-parsers)."""
+    p = subparsers.add_parser("build-fmus", help="build the CableCar and BuildingSway FMI 2.0 "
+                              "co-simulation FMUs")
+    p.add_argument("--out", default="fmus", metavar="DIR", help="output folder (default fmus)")
+    p.add_argument("--n-modes", type=int, default=1, metavar="N",
+                   help="rope modes of the CableCar FMU (structural; default 1)")
+    p.set_defaults(func=_cmd_build_fmus)
+
     p = subparsers.add_parser("system", help="write the standard building-sway system "
                               "(BuildingSway -> CableCar FMUs) as an SSP archive")
     p.add_argument("--mode", choices=("harmonic", "narrowband"), default="harmonic",
@@ -92,23 +106,13 @@ def add_commands(subparsers) -> None:
     p.add_argument("--block-size", type=int, default=8, metavar="B",
                    help="runs per block (default 8)")
     p.add_argument("--output", required=True, metavar="FILE.csv")
-    from ..parallel_cli import add_backend_options
-
     add_backend_options(p)
     p.set_defaults(func=_cmd_ensemble)
 
 
 # --- helpers ---------------------------------------------------------------------------------
 
-def _model_parameters(args):
-    from ..cli import _params
-
-    return _params(args)
-
-
 def _overrides(system, items) -> dict:
-    from ..errors import ParameterError
-
     out = {}
     for item in items:
         if "=" not in item:
@@ -119,8 +123,7 @@ def _overrides(system, items) -> dict:
 
 
 def _master_config(args, system, **extra):
-    from ..errors import ParameterError
-    from .master import MasterConfig
+    from ..cosim.master import MasterConfig
 
     desc = system.description
     step = args.step if args.step is not None else desc.step
@@ -135,11 +138,20 @@ def _master_config(args, system, **extra):
 
 
 # --- commands ----------------------------------------------------------------------------------
+def _cmd_build_fmus(args) -> int:
+    from ..fmu import build_fmus
+
+    paths = build_fmus(Path(args.out), n_modes=args.n_modes)
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    return 0
+
+
 
 def _cmd_system(args) -> int:
-    from .standard import write_standard_system
+    from ..cosim.standard import write_standard_system
 
-    params = _model_parameters(args)
+    params = params_from_args(args)
     path = write_standard_system(args.out, params=params, mode=args.mode, seed=args.seed,
                                  step=args.step, t_end=args.t_end)
     print(f"wrote {path}: components building (BuildingSway, {args.mode} sway, seed "
@@ -148,9 +160,8 @@ def _cmd_system(args) -> int:
 
 
 def _cmd_cosim(args) -> int:
-    from ..errors import IntegrationError
-    from .master import Master
-    from .system import load_system
+    from ..cosim.master import Master
+    from ..cosim.system import load_system
 
     with load_system(args.system) as system:
         cfg = _master_config(args, system, error_control=args.error_control,
@@ -171,12 +182,10 @@ def _cmd_cosim(args) -> int:
 
 
 def _cmd_ensemble(args) -> int:
-    from ..errors import IntegrationError
-    from ..parallel import cosim_ensemble
-    from ..parallel_cli import run_on_backend
+    from ..ensemble.runs import cosim_ensemble
     from ..results import statistics_columns, write_csv
-    from .ensemble import EnsembleConfig
-    from .system import load_system
+    from ..cosim.ensemble import EnsembleConfig
+    from ..cosim.system import load_system
 
     with load_system(args.system) as system:
         cfg = _master_config(args, system)

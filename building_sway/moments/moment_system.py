@@ -1,7 +1,7 @@
 """Moment equations of a polynomial SDE with additive noise, closed by cumulant neglect.
 
 For dY = c(Y, t) dt + G dW (W a vector of standard Wiener processes, D = G G^T constant) with
-c polynomial in Y (:class:`~building_sway.polydrift.PolynomialDrift`), write Y = mu + Z with
+c polynomial in Y (:class:`~building_sway.moments.polydrift.PolynomialDrift`), write Y = mu + Z with
 mu = E[Y] and the central moments M_alpha = E[Z^alpha]. Ito's formula applied to Z^alpha
 (dZ = (c - E[c]) dt + G dW) gives, exactly,
 
@@ -21,7 +21,7 @@ states are dominated by their means (cancellation in the cumulant relations).
 
 A drift of degree d makes (M.2) for |alpha| = K reach moments of order K + d - 1. The
 *cumulant-neglect closure of order K* supplies those (orders K+1 .. K+d-1) from the state
-(orders 2..K) by setting all cumulants of order > K to zero (:mod:`building_sway.cumulants`,
+(orders 2..K) by setting all cumulants of order > K to zero (:mod:`building_sway.moments.cumulants`,
 Eq. C.1). The state integrated is z = [mu (n), M_alpha for 2 <= |alpha| <= K]; for n = 7 and
 K = 4 that is 7 + 28 + 84 + 210 = 329 = C(11, 4) - 1 equations. K = 2 is the Gaussian closure,
 which for a polynomial drift reproduces equivalent linearization (Eqs. 4.3, 4.19) exactly.
@@ -42,14 +42,10 @@ from itertools import product
 import numpy as np
 
 from . import cumulants
-from .errors import ParameterError
+from ..errors import ParameterError
 from .polydrift import PolynomialDrift, monomial_values_into
 
-try:  # plain Python kernels that numba may compile into its callers
-    from numba.extending import register_jitable as _jitable
-except ImportError:  # pragma: no cover - numba is a dependency
-    def _jitable(fn):
-        return fn
+from ..jit import jitable
 
 __all__ = ["MAX_ORDER", "ClosureTables", "build_tables", "closure_rates_into",
            "closure_rates_packed", "closure_rates"]
@@ -350,7 +346,7 @@ def _structure(slots: tuple, n: int, order: int) -> dict:
                 shift_slots=tuple(shift_slots), arrays=arrays)
 
 
-@_jitable
+@jitable
 def _sum_products(dst, factor, src, seg, vals, out):
     """out[dst[e]] += factor[e] prod_w vals[src[e, w]], entries grouped by factor count."""
     for e in range(seg[1], seg[2]):
@@ -369,7 +365,7 @@ def _sum_products(dst, factor, src, seg, vals, out):
             out[dst[e]] += v
 
 
-@_jitable
+@jitable
 def closure_rates_into(z, coef, term_slot, term_factor, term_coef, sh_src, sh_dst, sh_factor,
                        sh_mu, ka_dst, ka_factor, ka_src, ka_seg, cl_dst, cl_factor, cl_src,
                        cl_seg, t1_row, t1_slot, t1_f, t1_factor, t2_row, t2_slot, t2_fa, t2_fb,
@@ -434,7 +430,7 @@ def closure_rates(tables: ClosureTables, z, coef) -> np.ndarray:
     return out
 
 
-@_jitable
+@jitable
 def closure_rates_packed(z, coef, tabs, work, out):
     """:func:`closure_rates_into` with the tables and scratch as the tuples of
     :meth:`ClosureTables.kernel_args` and :meth:`ClosureTables.work_arrays`."""

@@ -33,8 +33,11 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from .. import jit
+
+numba = jit.require_numba()
 
 __all__ = ["dopri5", "STATUS_MESSAGES"]
 

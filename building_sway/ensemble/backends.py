@@ -1,5 +1,5 @@
 """Execution back-ends for chunked work: in-process threads, a local Dask cluster, or an
-existing Dask scheduler, behind one interface (used through :mod:`building_sway.parallel`).
+existing Dask scheduler, behind one interface (used through :mod:`building_sway.ensemble.runs`).
 
 A :class:`Backend` maps a pure function over chunks of work and yields ``(chunk index,
 result)`` as chunks finish, in any order.
@@ -26,8 +26,8 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
-from .errors import ParameterError
-from .params import range_error
+from ..errors import ParameterError
+from ..params import range_error
 
 __all__ = ["DEFAULT_CONNECT_TIMEOUT", "LOCAL_CLUSTER_CONFIG", "Backend", "InProcessBackend",
            "DaskBackend", "make_backend"]

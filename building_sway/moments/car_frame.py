@@ -49,14 +49,10 @@ import functools
 
 import numpy as np
 
-from . import model
+from .. import model
 from .polydrift import PolynomialDrift
 
-try:  # plain Python kernels that numba may compile into its callers
-    from numba.extending import register_jitable as _jitable
-except ImportError:  # pragma: no cover - numba is a dependency
-    def _jitable(fn):
-        return fn
+from ..jit import jitable
 
 __all__ = ["COORDINATES", "n_extended", "state_labels", "extended_coefficients_into",
            "extended_coefficients", "transformed_drift_into", "inverse_map_into",
@@ -82,7 +78,7 @@ def state_labels(n_modes: int) -> list[str]:
     return labels
 
 
-@_jitable
+@jitable
 def extended_coefficients_into(consts, n, L, V, a, out, work_c):
     """[coef, a_1..a_N, b, a_1'..a_N', b'] at (L [m], V [m/s], a [m/s^2]) of a profile piece.
 

@@ -16,12 +16,12 @@ with the expectations taken under N(mu, P). Two routes compute E[c] and B:
     E[v0^2 q] = mu_q (P55 + mu_v0^2) + 2 mu_v0 P15, E[q^2] = mu_q^2 + P11,
     E[v0^2] = mu_v0^2 + P55 (indices 1-based as in the paper).
 ``"cubature"`` (route b, any N, any polynomial drift of degree <= 3)
-    E[c] and E[grad c] by the exact cubature of :mod:`building_sway.gaussian` applied to
+    E[c] and E[grad c] by the exact cubature of :mod:`building_sway.moments.gaussian` applied to
     :func:`model.drift_into` and :func:`model.jacobian_into`.
 
 The cable-car system is integrated over the travel profile and restarted at its breakpoints
 (the coefficients jump there; each piece sees one-sided coefficients). ``method="compiled"``
-runs the whole adaptive integration in numba (:mod:`building_sway.ode`, cached on disk);
+runs the whole adaptive integration in numba (:mod:`building_sway.moments.ode`, cached on disk);
 ``method="scipy"`` is the reference path (``scipy.integrate.solve_ivp``, DOP853). The state
 integrated is [mu, upper triangle of P], so P is symmetric by construction; it is checked
 positive semi-definite at every output time.
@@ -30,7 +30,7 @@ Initial state (MODEL.md section 3): rope and car at rest, the filter at v0 = 0,
 v0' = A0 Omega0, X = 0 (:func:`building_sway.sway.initial_state`), zero covariance.
 
 Compiled code: the drivers ``_run_closed`` / ``_run_cubature`` are module-level
-``numba.njit(cache=True)`` functions that inline :func:`building_sway.ode.dopri5` with the
+``numba.njit(cache=True)`` functions that inline :func:`building_sway.moments.ode.dopri5` with the
 right-hand side as a global, so they load from numba's disk cache in a new process (about
 0.3 s for the first call instead of several seconds of compilation). Numba keys that cache on
 this file only, although model.py, gaussian.py and ode.py are compiled into it; the caches are
@@ -50,20 +50,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import gaussian, model, ode, sway
-from .el_kernels import (  # noqa: F401 - closed_form_moments_into re-exported
-    _first_non_psd,
-    _pack,
-    _piece_kinematics,
-    _run_closed,
-    _run_cubature,
-    _unpack,
+from . import gaussian, ode
+from .. import model, sway
+from .el_kernels import (
+    _first_non_psd, _pack, _piece_kinematics, _run_closed, _run_cubature, _unpack,
     closed_form_moments_into,
 )
 from .el_kernels import stamp_caches as _stamp_caches
-from .errors import ParameterError
-from .params import Parameters, range_error
-from .profile import TravelProfile
+from ..errors import ParameterError
+from ..params import Parameters, range_error
+from ..profile import TravelProfile
 
 __all__ = [
     "ROUTES",
@@ -87,7 +83,7 @@ __all__ = [
 ROUTES = ("auto", "closed_form", "cubature")
 METHODS = ("compiled", "scipy")
 
-#: Default tolerances of the moment integration (mixed error norm of :mod:`building_sway.ode`
+#: Default tolerances of the moment integration (mixed error norm of :mod:`building_sway.moments.ode`
 #: on [mean, upper triangle of P]). On the paper's case, tightening both 100x changes every
 #: mean and variance curve by less than 1e-6 of its peak (:func:`el_rel_accuracy`, measured
 #: in ``bench/el_bench.py``); the limiting curve is Var[u_M'], the fast car mode.
@@ -464,7 +460,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
         E[c] and B from (4.5)/(4.18) (N = 1) or by exact cubature (any N); "auto" picks
         "closed_form" for N = 1.
     method : {"compiled", "scipy"}
-        numba Dormand-Prince 5(4) (:mod:`building_sway.ode`) or scipy DOP853 (reference).
+        numba Dormand-Prince 5(4) (:mod:`building_sway.moments.ode`) or scipy DOP853 (reference).
     rtol, atol : float
         Tolerances of the mixed error norm on the packed state [mean, upper triangle of P]
         (``atol`` in the unit of each entry). The defaults keep every mean and variance
@@ -489,7 +485,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
         ``success=False`` (with the message) if the integration failed or a covariance lost
         positive semi-definiteness beyond the integration tolerance (:data:`PSD_SAFETY`).
     """
-    from .deterministic import resolve_times
+    from ..deterministic import resolve_times
 
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):

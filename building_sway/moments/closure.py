@@ -1,17 +1,17 @@
 """Non-Gaussian moment closure of the cable-car SDE (3.4)-(3.6): cumulant neglect of order K.
 
-Why: Gaussian equivalent linearization (:mod:`building_sway.linearization`, Eqs. 4.3, 4.17,
+Why: Gaussian equivalent linearization (:mod:`building_sway.moments.linearization`, Eqs. 4.3, 4.17,
 4.19) closes the moment equations at order 2. The car is driven by q^2 (Eq. 2.8, car row
 -(EA/M) beta^2 q^2), and under a Gaussian closure the fluctuation q^2 - E[q^2] is uncorrelated
 with every linear function of the state when E[q] is small (E[(q^2 - E q^2) y] = 2 mu_q
 Cov[q, y]): the linearized system loses the car's relaxation of the rope stretching and
 behaves as a spuriously hardened system.
 
-What: the exact moment equations (M.1)-(M.2) of :mod:`building_sway.moment_system` for the
+What: the exact moment equations (M.1)-(M.2) of :mod:`building_sway.moments.moment_system` for the
 mean and the central moments of orders 2..K, with all cumulants of order > K set to zero
-(:mod:`building_sway.cumulants`; Wu & Lin 1984, Int. J. Non-Linear Mech. 19, 349-362; Sun &
+(:mod:`building_sway.moments.cumulants`; Wu & Lin 1984, Int. J. Non-Linear Mech. 19, 349-362; Sun &
 Hsu 1987, J. Appl. Mech. 54, 649-655). The drift's polynomial structure is read off
-:func:`model.drift_into` itself (:mod:`building_sway.polydrift`): no equation is retyped.
+:func:`model.drift_into` itself (:mod:`building_sway.moments.polydrift`): no equation is retyped.
 
 ``method``
     ``"cumulant4"`` (default): the mean and the central moments of orders 2, 3, 4 are states
@@ -22,12 +22,12 @@ Hsu 1987, J. Appl. Mech. 54, 649-655). The drift's polynomial structure is read 
     statistical linearization of the transformed equations, as cheap as the paper's method.
 ``coordinates``
     ``"quasi_static"`` (default): the closure is applied in the quasi-static car frame of
-    :mod:`building_sway.car_frame` (u_M and u_M' measured from the car's quasi-static response
+    :mod:`building_sway.moments.car_frame` (u_M and u_M' measured from the car's quasi-static response
     to the rope stretching). ``"original"``: in the state (3.5) itself; on the paper's case it
     tracks Monte Carlo closely until the fourth cumulants of (q, q') grow spuriously after the
     resonance and the covariance loses positive definiteness at t = 54.5 s
-    (:mod:`building_sway.car_frame` explains why). Means and covariances are always reported
-    in the model's coordinates (:mod:`building_sway.moment_maps`).
+    (:mod:`building_sway.moments.car_frame` explains why). Means and covariances are always reported
+    in the model's coordinates (:mod:`building_sway.moments.moment_maps`).
 
 Other linearization criteria: energy-based equivalent linearization (Zhang, Elishakoff &
 Zhang 1991; Wang & Zhang 2000) is deliberately not offered. Every criterion that replaces c(Y)
@@ -42,14 +42,14 @@ criterion could only imitate with one equivalent stiffness. On the paper's case 
 largest error of Var[q] over 20-60 s from about 440 % (Gaussian EL) to about 19 % at the same
 cost (``bench/closure_vs_mc.py``).
 
-Integration: the compiled Dormand-Prince 5(4) of :mod:`building_sway.ode` with the whole
+Integration: the compiled Dormand-Prince 5(4) of :mod:`building_sway.moments.ode` with the whole
 right-hand side in numba (coefficients at (L, V, a) of the current profile piece, the
 extended coefficients of the car frame, then :func:`moment_system.closure_rates_into`),
 restarted at the profile breakpoints like the Gaussian engine. ``integrator="scipy"`` is the
 reference (``solve_ivp`` DOP853), needed for a Python ``coefficient_hook``. Tolerances:
-:mod:`building_sway.closure_engine`; state scales default to the peak RMS of each state in a
+:mod:`building_sway.moments.engine`; state scales default to the peak RMS of each state in a
 Gaussian equivalent-linearization run (a few milliseconds). Checks:
-:mod:`building_sway.closure_result`.
+:mod:`building_sway.moments.closure_result`.
 """
 
 from __future__ import annotations
@@ -57,18 +57,20 @@ from __future__ import annotations
 import functools
 from typing import Callable
 
-import numba
 import numpy as np
 
-from . import car_frame, closure_engine, moment_maps, moment_system, ode, polydrift
+from .. import jit
+from . import car_frame, engine as closure_engine, moment_maps, moment_system, ode, polydrift
 from . import linearization as el
-from . import model, sway
-from .closure_engine import DEFAULT_ATOL, DEFAULT_RTOL, INTEGRATORS
+from .. import model, sway
+from .engine import DEFAULT_ATOL, DEFAULT_RTOL, INTEGRATORS
 from .closure_result import ClosureResult
 from .linearization import MomentResult
 from .moment_system import ClosureTables, build_tables, closure_rates_packed
-from .params import Parameters, range_error
-from .profile import TravelProfile
+from ..params import Parameters, range_error
+from ..profile import TravelProfile
+
+numba = jit.require_numba()
 
 __all__ = ["METHODS", "LINEARIZE_METHODS", "COORDINATES", "INTEGRATORS", "DEFAULT_RTOL",
            "DEFAULT_ATOL", "ClosureResult", "cable_car_tables", "moment_closure",
@@ -252,7 +254,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
     integrator : {"compiled", "scipy"}
         Compiled Dormand-Prince 5(4) or scipy DOP853 (reference; needed for a hook).
     rtol, atol : float
-        Mixed error norm; ``atol`` relative to ``scales`` (:mod:`building_sway.closure_engine`).
+        Mixed error norm; ``atol`` relative to ``scales`` (:mod:`building_sway.moments.engine`).
     scales : array_like (2N+5,), optional
         State scales of the closure's coordinates [units of the states] (default: peak RMS
         of each state in Gaussian EL).
@@ -274,7 +276,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
         ``success=False`` with the time in ``message`` if the integration failed or the
         closure lost positive semi-definiteness.
     """
-    from .deterministic import resolve_times
+    from ..deterministic import resolve_times
 
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):

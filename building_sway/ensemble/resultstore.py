@@ -30,7 +30,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .results import atomic_write_bytes, atomic_write_text
+from ..errors import ResultStoreError
+from ..results import atomic_write_bytes, atomic_write_text
 
 __all__ = ["FORMAT", "MANIFEST", "ResultStoreError", "code_version", "ResultStore",
            "encode_arrays", "decode_arrays", "encode_chunk_result", "decode_chunk_result",
@@ -38,26 +39,28 @@ __all__ = ["FORMAT", "MANIFEST", "ResultStoreError", "code_version", "ResultStor
 
 FORMAT = 1  # layout version of the directory and of the chunk files
 MANIFEST = "manifest.json"
-#: Modules of ``building_sway/`` that do not change the numbers of a run (input/output, CLI,
-#: back-ends); every other ``building_sway/*.py`` is hashed into the code version.
-NON_NUMERICAL_MODULES = ("__init__", "errors", "results", "resultstore", "parallel",
-                         "backends", "chunking", "parallel_cli", "cli")
-
-
-class ResultStoreError(ValueError):
-    """A results directory is of another run, corrupt, or not a results directory."""
+#: Parts of ``building_sway/`` that do not change the numbers of a run (input/output, CLI,
+#: back-ends, co-simulation and FMU building, test support), as paths relative to the
+#: package; every other ``building_sway/**/*.py`` is hashed into the code version.
+NON_NUMERICAL = ("__init__.py", "errors.py", "results.py", "validation.py", "jit.py",
+                 "ensemble/__init__.py", "ensemble/resultstore.py", "ensemble/runs.py",
+                 "ensemble/backends.py", "ensemble/chunking.py", "cli", "cosim", "fmu",
+                 "testing")
 
 
 def code_version() -> dict[str, str]:
     """``{"version": package version, "source_sha256": SHA-256 of the numerical modules}``
-    (every ``building_sway/*.py`` but :data:`NON_NUMERICAL_MODULES`). Any edit of them,
-    even of a comment, makes a stored run another run's: resuming is refused."""
-    from . import __version__
+    (every ``building_sway/**/*.py`` but :data:`NON_NUMERICAL`). Any edit of them, even of
+    a comment, makes a stored run another run's: resuming is refused."""
+    from .. import __version__
 
+    package = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
-    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        if path.stem not in NON_NUMERICAL_MODULES:
-            h.update(path.stem.encode() + b"\0" + path.read_bytes() + b"\0")
+    for path in sorted(package.rglob("*.py")):
+        rel = path.relative_to(package).as_posix()
+        if rel in NON_NUMERICAL or rel.split("/")[0] in NON_NUMERICAL:
+            continue
+        h.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
     return {"version": __version__, "source_sha256": h.hexdigest()}
 
 
@@ -255,9 +258,9 @@ def decode_arrays(data: bytes) -> dict[str, np.ndarray]:
 
 
 def encode_chunk_result(result) -> bytes:
-    """A :class:`~building_sway.montecarlo.ChunkResult` as ``.npz`` bytes, bit-exact.
+    """A :class:`~building_sway.montecarlo.engine.ChunkResult` as ``.npz`` bytes, bit-exact.
 
-    Each node of its :class:`~building_sway.stats.PairwiseReduction` (level, index, count,
+    Each node of its :class:`~building_sway.montecarlo.stats.PairwiseReduction` (level, index, count,
     mean, M2, M3, M4) is stored as it is, so the decoded chunk merges to the same bits.
     """
     arrays: dict[str, Any] = {
@@ -273,8 +276,8 @@ def encode_chunk_result(result) -> bytes:
 
 def decode_chunk_result(data: bytes):
     """Inverse of :func:`encode_chunk_result`."""
-    from .montecarlo import ChunkResult
-    from .stats import PairwiseReduction, RunningMoments
+    from ..montecarlo.engine import ChunkResult
+    from ..montecarlo.stats import PairwiseReduction, RunningMoments
 
     arrays = decode_arrays(data)
     nodes = []
@@ -308,7 +311,7 @@ def encode_cosim_chunk(items) -> bytes:
 
 def decode_cosim_chunk(data: bytes) -> list:
     """Inverse of :func:`encode_cosim_chunk`."""
-    from .stats import RunningMoments
+    from ..montecarlo.stats import RunningMoments
 
     a = decode_arrays(data)
     out, j = [], 0
