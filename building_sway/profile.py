@@ -6,6 +6,14 @@ The profile is piecewise polynomial (exact, no interpolation). The acceleration
 jumps at the switches, so solvers restart there: :attr:`TravelProfile.breakpoints`.
 At a switch :meth:`TravelProfile.evaluate` returns the right-hand limit unless
 ``side="left"``.
+
+One API for all users of the profile: the constant-acceleration formula exists once, in
+:func:`kinematics` (plain Python, ``@jitable``: compiled kernels call it too). A solver
+restarted at the breakpoints integrates over :meth:`TravelProfile.pieces` -- rows
+``(t_start, t_end, L, V, a)`` of the pieces covering [t0, t1], L and V at the piece's start
+-- and evaluates a piece with ``kinematics(t, row[0], row[2], row[3], row[4])``;
+:func:`piece_rows` and :func:`piece_kinematics` do the same for output times, one-sided
+like the integration (a time on a breakpoint belongs to the piece ending there).
 """
 
 from __future__ import annotations
@@ -14,9 +22,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .jit import jitable
 from .params import ProfileParams
 
-__all__ = ["Segment", "TravelProfile"]
+__all__ = ["Segment", "TravelProfile", "kinematics", "piece_rows", "piece_kinematics"]
+
+
+@jitable
+def kinematics(t, t_start, length, speed, accel):
+    """``(L, V, a)`` at ``t`` on a constant-acceleration piece starting at ``t_start`` with
+    length ``length`` [m], speed ``speed`` [m/s] and acceleration ``accel`` [m/s2]; any
+    arguments broadcasting under numpy, or scalars in compiled code."""
+    tau = t - t_start
+    return length + speed * tau + 0.5 * accel * tau * tau, speed + accel * tau, accel
+
+
+def piece_rows(pieces: np.ndarray, times) -> np.ndarray:
+    """Index of the piece (a row of :meth:`TravelProfile.pieces`) holding each time,
+    one-sided like an integration restarted at the breakpoints: a time on a breakpoint
+    belongs to the piece ending there."""
+    return np.clip(np.searchsorted(pieces[:, 0], times, side="left") - 1, 0, len(pieces) - 1)
+
+
+def piece_kinematics(pieces: np.ndarray, rows, times) -> tuple[np.ndarray, np.ndarray,
+                                                                np.ndarray]:
+    """``(L, V, a)`` at ``times`` from the pieces ``rows`` (:func:`piece_rows`)."""
+    return kinematics(times, pieces[rows, 0], pieces[rows, 2], pieces[rows, 3],
+                      pieces[rows, 4])
 
 
 @dataclass(frozen=True)
@@ -97,19 +129,27 @@ class TravelProfile:
         """``(L, V, a)`` at times ``t`` (any shape): length [m], speed [m/s], acceleration [m/s2]."""
         t = np.asarray(t, dtype=float)
         i = self.segment_index(t, side)
-        tau = t - self._starts[i]
-        a = self._a[i]
-        v = self._v[i] + a * tau
-        length = self._l[i] + self._v[i] * tau + 0.5 * a * tau * tau
-        return length, v, a
+        return kinematics(t, self._starts[i], self._l[i], self._v[i], self._a[i])
 
     def evaluate_segment(self, index: int, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(L, V, a)`` from the polynomial of segment ``index`` (one-sided at its ends:
         what a solver restarted at the breakpoints must use)."""
         sg = self.segments[index]
-        tau = np.asarray(t, dtype=float) - sg.t_start
-        return (sg.length + sg.speed * tau + 0.5 * sg.accel * tau * tau,
-                sg.speed + sg.accel * tau, np.full(np.shape(tau), sg.accel))
+        t = np.asarray(t, dtype=float)
+        length, speed, _ = kinematics(t, sg.t_start, sg.length, sg.speed, sg.accel)
+        return length, speed, np.full(np.shape(t), sg.accel)
+
+    def pieces(self, t0: float, t1: float) -> np.ndarray:
+        """Rows ``(t_start, t_end, L, V, a)`` of the constant-acceleration pieces covering
+        [t0, t1] (split at the breakpoints; L [m] and V [m/s] at each piece's start)."""
+        rows = []
+        for sg in self.segments:
+            a, b = max(t0, sg.t_start), min(t1, sg.t_end)
+            if b > a:
+                length, speed, accel = kinematics(a, sg.t_start, sg.length, sg.speed,
+                                                  sg.accel)
+                rows.append((a, b, length, speed, accel))
+        return np.array(rows, dtype=float)
 
     def intervals(self, t0: float, t1: float) -> list[tuple[int, float, float]]:
         """``(segment index, start, end)`` pieces covering [t0, t1] split at the breakpoints."""

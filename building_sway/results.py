@@ -1,4 +1,12 @@
-"""Result I/O: CSV tables and atomic writes.
+"""Results: the protocol every result object follows, CSV tables and atomic writes.
+
+The protocol (:class:`LabelledResult`): every result -- deterministic, equivalent
+linearization, closure, Monte Carlo, co-simulation -- has ``times`` (n_t,) [s], ``labels``
+(the names of its columns: states, or ``"<component>.<variable>"`` outputs) and
+``index(label)``. Trajectories (:class:`TrajectoryResult`) give ``value(label)``, the
+column over ``times``; statistics (:class:`StatisticsResult`) give ``mean(label)``,
+``variance(label)`` and ``std(label)``. An unknown label raises ``KeyError`` listing the
+known ones.
 
 An interrupted run never leaves a half-written file that looks complete: every file is
 written to a temporary file in the same folder, flushed and fsync'ed, then renamed over
@@ -15,8 +23,50 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_csv", "read_csv", "format_csv",
-           "csv_state_order", "statistics_columns"]
+__all__ = ["LabelledResult", "TrajectoryResult", "StatisticsResult", "atomic_write_bytes",
+           "atomic_write_text", "write_csv", "read_csv", "format_csv", "csv_state_order",
+           "statistics_columns"]
+
+
+class LabelledResult:
+    """Base of every result: ``times`` [s] and ``labels`` (fields of the dataclass)."""
+
+    times: np.ndarray
+    labels: tuple[str, ...]
+
+    def index(self, label: str) -> int:
+        """Position of ``label`` in :attr:`labels` (``KeyError`` listing them if absent)."""
+        try:
+            return self.labels.index(label)
+        except ValueError:
+            raise KeyError(f"no {label!r} in this result; labels: "
+                           f"{', '.join(self.labels)}") from None
+
+
+class TrajectoryResult(LabelledResult):
+    """A result holding one trajectory: ``value(label)`` over :attr:`times`; subclasses
+    implement :meth:`value`."""
+
+    def value(self, label: str) -> np.ndarray:
+        """The column ``label`` over :attr:`times`, shape (n_t,)."""
+        raise NotImplementedError
+
+
+class StatisticsResult(LabelledResult):
+    """A result holding statistics per time: ``means`` and ``variances`` arrays (n_t, n)
+    unless a subclass overrides :meth:`mean` / :meth:`variance`."""
+
+    def mean(self, label: str) -> np.ndarray:
+        """E[label](t), shape (n_t,)."""
+        return self.means[:, self.index(label)]
+
+    def variance(self, label: str) -> np.ndarray:
+        """Var[label](t), shape (n_t,)."""
+        return self.variances[:, self.index(label)]
+
+    def std(self, label: str) -> np.ndarray:
+        """Standard deviation of ``label``, shape (n_t,)."""
+        return np.sqrt(np.maximum(self.variance(label), 0.0))
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
