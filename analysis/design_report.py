@@ -12,7 +12,6 @@ line plots (one) of :func:`building_sway.ensemble.sweep.run_sweep`.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from building_sway import frequencies
 from building_sway.ensemble import sweep
 from building_sway.montecarlo.engine import MonteCarloSettings
 from building_sway.params import Parameters, field_info
+from building_sway.validation import positive
 from building_sway.results import atomic_write_text, write_csv
 
 from .plots import band, figure, save
@@ -69,10 +69,7 @@ def compute(params: Parameters | None = None, *, clearance: float, n_samples: in
             progress=None) -> DesignReport:
     """Evaluate one configuration by EL and Monte Carlo (``n_samples`` paths, ``seed``)."""
     params = Parameters() if params is None else params
-    if not (isinstance(clearance, (int, float)) and math.isfinite(clearance) and clearance > 0):
-        from building_sway.params import range_error
-
-        raise range_error("clearance", clearance, "m", "(0, inf)")
+    positive("clearance", clearance, "m")
     settings = MonteCarloSettings() if settings is None else settings
     t0 = time.perf_counter()
     el = sweep.el_response(params, settings.times)

@@ -29,7 +29,8 @@ from scipy.linalg import expm
 
 from building_sway import model
 from building_sway.errors import ParameterError
-from building_sway.params import Parameters, range_error
+from building_sway.params import Parameters
+from building_sway.validation import positive
 
 __all__ = ["LinearSlave", "amplification_matrix", "spectral_radius", "largest_stable_step",
            "taylor_hold", "linearized_cable_car", "harmonic_building"]
@@ -127,8 +128,7 @@ def amplification_matrix(slaves: Sequence[LinearSlave], connections: Sequence[Co
     ``algorithm``: 'jacobi' or 'gauss-seidel' (``order``: slave names in stepping order,
     default the list order). Unconnected inputs are held at zero (they do not affect M).
     """
-    if not (math.isfinite(h) and h > 0):
-        raise range_error("h", h, "s", "(0, inf)")
+    positive("h", h, "s")
     if algorithm not in ("jacobi", "gauss-seidel"):
         raise ParameterError(f"algorithm = {algorithm!r}; choose 'jacobi' or 'gauss-seidel'")
     index, L = _coupling(slaves, connections)

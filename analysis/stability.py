@@ -6,7 +6,6 @@ non-negative real part or a mechanical mode's damping drops below a threshold.""
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
@@ -16,7 +15,8 @@ from building_sway import model
 from building_sway.deterministic import output_grid, solve_deterministic
 from building_sway.errors import ParameterError
 from building_sway.moments.linearization import equivalent_linearization
-from building_sway.params import Parameters, range_error
+from building_sway.params import Parameters
+from building_sway.validation import real
 from building_sway.profile import TravelProfile
 
 from .linear import FrozenPoles, frozen_poles, unstable_intervals
@@ -138,8 +138,7 @@ def check_stability(params: Parameters, *, t_end: float = 60.0, dt: float = 0.25
     coefficient_hook : callable, optional
         ``hook(coef) -> coef`` applied to the model coefficients (studies, tests).
     """
-    if not (math.isfinite(min_damping) and 0 <= min_damping < 1):
-        raise range_error("min_damping", min_damping, "-", "[0, 1)")
+    real("min_damping", min_damping, lo=0.0, hi=1.0, lo_closed=True)
     if not systems or any(s not in ("el", "det") for s in systems):
         raise ParameterError(f"systems = {list(systems)!r}; choose from 'el', 'det'")
     times = output_grid(t_end, dt)

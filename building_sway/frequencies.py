@@ -10,7 +10,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import model
-from .params import Parameters, range_error
+from .params import Parameters
+from .validation import positive, range_error
 from .profile import TravelProfile
 
 __all__ = ["FrequencyResult", "natural_frequencies", "crossing"]
@@ -60,8 +61,7 @@ def crossing(params: Parameters, frequency_hz: float | None = None, *, mode: int
     ``frequency_hz`` (default: the sway frequency f0); ``None`` if it never does before
     ``t_end`` (default: the stop time of the profile)."""
     f_target = params.sway.sway_frequency_hz if frequency_hz is None else frequency_hz
-    if not (math.isfinite(f_target) and f_target > 0):
-        raise range_error("frequency_hz", f_target, "Hz", "(0, inf)")
+    positive("frequency_hz", f_target, "Hz")
     if not 1 <= mode <= params.rope.n_modes:
         raise range_error("mode", mode, "-", f"[1, {params.rope.n_modes}]")
     prof = TravelProfile(params.profile)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ParameterError
+from .validation import choice, integer, range_error, real
 
 __all__ = [
     "BuildingParams",
@@ -58,40 +59,20 @@ def _range_text(meta: Mapping[str, Any]) -> str:
     return f"{kind}{left}, {right}"
 
 
-def range_error(name: str, value: Any, unit: str, valid: str, why: str = "") -> ParameterError:
-    """The project's one format for an out-of-range input."""
-    unit_txt = f" {unit}" if unit and unit != "-" else ""
-    extra = f" ({why})" if why else ""
-    return ParameterError(
-        f"{name} = {value!r}{unit_txt} is invalid{extra}; valid range: {valid}")
-
-
 def _validate_fields(obj) -> None:
+    """Check every field of a parameter dataclass against its metadata (validation's rule:
+    no bools or strings for numbers, numpy scalars accepted); reals are stored as float."""
     for f in dataclasses.fields(obj):
-        meta = f.metadata
-        value = getattr(obj, f.name)
+        meta, value = f.metadata, getattr(obj, f.name)
         if meta["choices"] is not None:
-            if value not in meta["choices"]:
-                raise range_error(f.name, value, meta["unit"], _range_text(meta))
-            continue
-        if meta["integer"]:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise range_error(f.name, value, meta["unit"], _range_text(meta),
-                                  "not an integer")
+            choice(f.name, value, meta["choices"], meta["unit"])
+        elif meta["integer"]:
+            object.__setattr__(obj, f.name, integer(f.name, value, lo=meta["lo"],
+                                                    hi=meta["hi"], unit=meta["unit"]))
         else:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise range_error(f.name, value, meta["unit"], _range_text(meta),
-                                  "not a number")
-            if not math.isfinite(value):
-                raise range_error(f.name, value, meta["unit"], _range_text(meta),
-                                  "not finite")
-            value = float(value)
-            object.__setattr__(obj, f.name, value)
-        lo, hi = meta["lo"], meta["hi"]
-        bad_lo = lo is not None and (value < lo if meta["lo_closed"] else value <= lo)
-        bad_hi = hi is not None and (value > hi if meta["hi_closed"] else value >= hi)
-        if bad_lo or bad_hi:
-            raise range_error(f.name, value, meta["unit"], _range_text(meta))
+            object.__setattr__(obj, f.name, real(
+                f.name, value, meta["unit"], lo=meta["lo"], hi=meta["hi"],
+                lo_closed=meta["lo_closed"], hi_closed=meta["hi_closed"]))
 
 
 @dataclass(frozen=True)

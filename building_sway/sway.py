@@ -22,8 +22,8 @@ import math
 import numpy as np
 import scipy.linalg
 
-from .errors import ParameterError  # noqa: F401  (raised via range_error)
-from .params import SwayParams, range_error
+from .params import SwayParams
+from .validation import integer, positive, range_error
 
 __all__ = [
     "filter_alpha",
@@ -45,40 +45,22 @@ __all__ = [
 _VAN_LOAN_MAX_NORM = 1.0
 
 
-# --- validation ----------------------------------------------------------------------------
-def _positive(name: str, value, unit: str, why: str = "") -> float:
-    """``value`` as a float if finite and > 0, else the project's range error."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise range_error(name, value, unit, "(0, inf)", "not a number") from None
-    if not math.isfinite(x):
-        raise range_error(name, value, unit, "(0, inf)", "not finite")
-    if x <= 0.0:
-        raise range_error(name, value, unit, "(0, inf)", why)
-    return x
-
-
 def _sway_values(sway: SwayParams) -> tuple[float, float, float, float]:
     """(Omega0 [rad/s], zeta_f [-], A0 [m], S0 [m^2/s^3]), each checked finite and > 0.
 
     ``SwayParams`` already enforces this; the check also covers look-alike objects.
     """
-    w0 = _positive("sway_frequency_hz", sway.omega0 / (2.0 * math.pi), "Hz")
-    zeta = _positive("filter_damping_ratio", sway.filter_damping_ratio, "-",
-                     "the narrow-band filter of Eq. (3.1) needs zeta_f > 0: at zeta_f = 0 "
+    w0 = positive("sway_frequency_hz", sway.omega0 / (2.0 * math.pi), "Hz")
+    zeta = positive("filter_damping_ratio", sway.filter_damping_ratio, "-",
+                    why="the narrow-band filter of Eq. (3.1) needs zeta_f > 0: at zeta_f = 0 "
                      "it has no stationary state and Eq. (3.2) gives no alpha")
-    a0 = _positive("sway_amplitude", sway.sway_amplitude, "m")
-    s0 = _positive("spectral_level", sway.spectral_level, "m2/s3")
+    a0 = positive("sway_amplitude", sway.sway_amplitude, "m")
+    s0 = positive("spectral_level", sway.spectral_level, "m2/s3")
     return 2.0 * math.pi * w0, zeta, a0, s0
 
 
 def _alpha_or_default(sway: SwayParams, alpha) -> float:
-    return filter_alpha(sway) if alpha is None else _positive("alpha", alpha, "rad/s")
-
-
-def _step(h, name: str = "h") -> float:
-    return _positive(name, h, "s", "a time step must be finite and > 0")
+    return filter_alpha(sway) if alpha is None else positive("alpha", alpha, "rad/s")
 
 
 # --- Eq. (3.2) and its inverse ----------------------------------------------------------------
@@ -119,7 +101,7 @@ def spectral_level_for_alpha(sway: SwayParams, alpha: float) -> float:
     ignored; the result always satisfies pi S0 > K.
     """
     w0, zeta, a0, _ = _sway_values(sway)
-    al = _positive("alpha", alpha, "rad/s")
+    al = positive("alpha", alpha, "rad/s")
     c = 2.0 * zeta * w0
     k = zeta * w0 ** 3 * a0 ** 2
     return k * (al * al + c * al + w0 * w0) / (math.pi * al * (al + c))
@@ -248,7 +230,7 @@ def transition(sway: SwayParams, h: float, alpha: float | None = None
     Phi : ndarray (3, 3)
     Qd : ndarray (3, 3), units of z z^T
     """
-    h = _step(h)
+    h = positive("h", h, "s", why="a time step must be finite and > 0")
     a, b = filter_matrices(sway, alpha)
     return _van_loan(a, np.outer(b, b), h)
 
@@ -349,8 +331,7 @@ def sample_paths(sway: SwayParams, times, n_paths: int, rng: np.random.Generator
         k = int(np.argmax(steps <= 0.0))
         raise range_error("times", times, "s", "finite, strictly increasing times",
                           f"times[{k + 1}] = {float(ts[k + 1])!r} <= times[{k}] = {float(ts[k])!r}")
-    if isinstance(n_paths, bool) or not isinstance(n_paths, (int, np.integer)) or n_paths < 1:
-        raise range_error("n_paths", n_paths, "-", "an integer in [1, inf)")
+    integer("n_paths", n_paths, lo=1)
     if not isinstance(rng, np.random.Generator):
         raise range_error("rng", rng, "-", "a numpy.random.Generator")
     a, b = filter_matrices(sway, alpha)

@@ -69,7 +69,7 @@ def real(name: str, value, unit: str = "-", *, lo: float | None = None,
         raise range_error(name, value, unit, text, "not finite")
     if (lo is not None and (x < lo if lo_closed else x <= lo)) or \
             (hi is not None and (x > hi if hi_closed else x >= hi)):
-        raise range_error(name, x if isinstance(value, float) else value, unit, text, why)
+        raise range_error(name, x, unit, text, why)
     return x
 
 

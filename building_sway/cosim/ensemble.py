@@ -33,7 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import ParameterError
-from ..params import range_error
+from ..validation import integer, is_integer, range_error
 from ..montecarlo.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 from .master import Master, MasterConfig
 from .system import load_system
@@ -87,17 +87,14 @@ class EnsembleConfig:
     def __post_init__(self):
         if not isinstance(self.master, MasterConfig):
             raise ParameterError(f"master = {self.master!r} is invalid; valid: a MasterConfig")
-        for name, lo in (("n_samples", 1), ("block_size", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise range_error(name, v, "-", f"an integer in [{lo}, inf)")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
-                or not 0 <= self.seed or self.seed + self.n_samples - 1 > _SEED_MAX:
+        integer("n_samples", self.n_samples, lo=1)
+        integer("block_size", self.block_size, lo=1)
+        if not is_integer(self.seed) or not 0 <= self.seed \
+                or self.seed + self.n_samples - 1 > _SEED_MAX:
             raise range_error("seed", self.seed, "-",
                               f"an integer in [0, {_SEED_MAX} - n_samples + 1]")
-        if self.n_workers is not None and (isinstance(self.n_workers, bool) or not isinstance(
-                self.n_workers, (int, np.integer)) or self.n_workers < 1):
-            raise range_error("n_workers", self.n_workers, "-", "an integer in [1, inf)")
+        if self.n_workers is not None:
+            integer("n_workers", self.n_workers, lo=1)
         if self.master.error_control is not None:
             raise ParameterError("master.error_control must be None for an ensemble: step "
                                  "doubling needs deterministic FMUs, and a noise FMU draws its "

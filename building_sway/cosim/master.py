@@ -82,7 +82,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import FMIStatusError, ParameterError, RunStopped, SystemFileError
-from ..params import range_error
+from ..validation import choice, integer, non_negative, positive, range_error, real
 from .coupling import Coupler
 from .extrapolation import run_global_error_control
 from .recorder import Recorder
@@ -96,22 +96,6 @@ __all__ = ["ALGORITHMS", "ERROR_ESTIMATES", "MasterConfig", "CosimResult", "Mast
 ALGORITHMS = ("jacobi", "gauss-seidel")
 #: What error control bounds: the error each step adds, or the error of the result.
 ERROR_ESTIMATES = ("local", "global")
-
-
-def _positive(name: str, value, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise range_error(name, value, unit, "(0, inf)", "not a number") from None
-    if not (math.isfinite(x) and x > 0):
-        raise range_error(name, value, unit, "(0, inf)")
-    return x
-
-
-def _integer(name: str, value, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-        raise range_error(name, value, "-", f"an integer in [{lo}, {hi}]")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -181,46 +165,34 @@ class MasterConfig:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        set_(self, "step", _positive("step", self.step, "s"))
-        try:
-            t0, t1 = float(self.t_start), float(self.t_end)
-        except (TypeError, ValueError):
-            raise ParameterError(f"t_start = {self.t_start!r} s and t_end = {self.t_end!r} s "
-                                 "must be numbers") from None
-        if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
-            raise range_error("t_end", self.t_end, "s", f"(t_start = {t0:g}, inf)")
+        set_(self, "step", positive("step", self.step, "s"))
+        t0 = real("t_start", self.t_start, "s")
+        t1 = real("t_end", self.t_end, "s", lo=t0, valid=f"(t_start = {t0:g}, inf)")
         set_(self, "t_start", t0)
         set_(self, "t_end", t1)
         ratio = (t1 - t0) / self.step
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise range_error("step", self.step, "s", "an integer fraction of t_end - t_start = "
                               f"{t1 - t0:g} s", f"(t_end - t_start) / step = {ratio:.12g}")
-        if self.algorithm not in ALGORITHMS:
-            raise range_error("algorithm", self.algorithm, "-",
-                              "one of " + ", ".join(repr(a) for a in ALGORITHMS))
+        choice("algorithm", self.algorithm, ALGORITHMS)
         if self.error_control is not None:
-            set_(self, "error_control", _positive("error_control", self.error_control,
+            set_(self, "error_control", positive("error_control", self.error_control,
                                                   "(units of the outputs)"))
-        if self.error_estimate not in ERROR_ESTIMATES:
-            raise range_error("error_estimate", self.error_estimate, "-",
-                              "one of " + ", ".join(repr(a) for a in ERROR_ESTIMATES))
+        choice("error_estimate", self.error_estimate, ERROR_ESTIMATES)
         if self.error_estimate != "local" and self.error_control is None:
             raise ParameterError(f"error_estimate = {self.error_estimate!r} needs error_control "
                                  "(a tolerance, in the units of the outputs)")
-        rtol = float(self.error_rtol)
-        if not (math.isfinite(rtol) and rtol >= 0):
-            raise range_error("error_rtol", self.error_rtol, "-", "[0, inf)")
-        set_(self, "error_rtol", rtol)
-        set_(self, "error_order", _integer("error_order", self.error_order, 1, 8))
-        set_(self, "max_halvings", _integer("max_halvings", self.max_halvings, 0, 30))
+        set_(self, "error_rtol", non_negative("error_rtol", self.error_rtol))
+        set_(self, "error_order", integer("error_order", self.error_order, lo=1, hi=8))
+        set_(self, "max_halvings", integer("max_halvings", self.max_halvings, lo=0, hi=30))
         if self.global_error_control and self.max_halvings < 2:
             raise range_error("max_halvings", self.max_halvings, "-", "[2, 30] with global "
                               "error control (chains of h, 2h and 4h <= 2 step)")
-        set_(self, "record_every", _integer("record_every", self.record_every, 1, 2**62))
-        set_(self, "output_limit", _positive("output_limit", self.output_limit,
+        set_(self, "record_every", integer("record_every", self.record_every, lo=1, hi=2**62))
+        set_(self, "output_limit", positive("output_limit", self.output_limit,
                                              "(units of the outputs)"))
-        if self.rollback not in (None, True, False):
-            raise range_error("rollback", self.rollback, "-", "True, False or None")
+        if self.rollback is not None:
+            choice("rollback", self.rollback, (True, False))
         if self.record is not None:
             set_(self, "record", tuple(str(r) for r in self.record))
         if self.order is not None:

@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import Mapping
 
-from ..errors import ParameterError
+from ..validation import choice, integer
 from ..params import Parameters
 from .ssp import (
     ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
@@ -89,12 +89,8 @@ def standard_description(params: Parameters, *, building_md, car_md, mode: str =
         Component -> FMU source in the archive (default ``resources/BuildingSway.fmu``,
         ``resources/CableCar.fmu``).
     """
-    if mode not in MODES:
-        raise ParameterError(f"mode = {mode!r} is invalid; valid range: one of "
-                             + ", ".join(repr(m) for m in MODES))
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= _SEED_MAX:
-        raise ParameterError(f"seed = {seed!r} is invalid; valid range: an integer in "
-                             f"[0, {_SEED_MAX}]")
+    choice("mode", mode, MODES)
+    integer("seed", seed, lo=0, hi=_SEED_MAX)
     sources = dict(sources or {"building": "resources/BuildingSway.fmu",
                                "car": "resources/CableCar.fmu"})
     values = dict(params.flat())

@@ -19,7 +19,6 @@ result)`` as chunks finish, in any order.
 from __future__ import annotations
 
 import asyncio
-import math
 import os
 import uuid
 from collections import deque
@@ -27,7 +26,7 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from ..errors import ParameterError
-from ..params import range_error
+from ..validation import positive, positive_int, range_error
 
 __all__ = ["DEFAULT_CONNECT_TIMEOUT", "LOCAL_CLUSTER_CONFIG", "Backend", "InProcessBackend",
            "DaskBackend", "make_backend"]
@@ -98,7 +97,7 @@ class InProcessBackend(Backend):
     name = "in-process"
 
     def __init__(self, n_threads: int | None = None):
-        self._n = _positive_int("threads", (os.cpu_count() or 1) if n_threads is None
+        self._n = positive_int("threads", (os.cpu_count() or 1) if n_threads is None
                                 else n_threads)
 
     @property
@@ -154,8 +153,8 @@ class DaskBackend(Backend):
         and the quieter monitoring of :data:`LOCAL_CLUSTER_CONFIG` (the Nannies hand the
         configuration to their workers).
         """
-        n_workers = _positive_int("workers", n_workers)
-        threads_per_worker = _positive_int("threads_per_worker", threads_per_worker)
+        n_workers = positive_int("workers", n_workers)
+        threads_per_worker = positive_int("threads_per_worker", threads_per_worker)
         import dask
         from distributed import Client, LocalCluster
 
@@ -191,7 +190,7 @@ class DaskBackend(Backend):
             workers, or workers running other code (:meth:`check_workers`).
         """
         address = _scheduler_address(address)
-        timeout = _positive_float("connect timeout", timeout, "s")
+        timeout = positive("connect timeout", timeout, "s")
         _probe_scheduler(address, timeout)
         from distributed import Client
 
@@ -341,16 +340,3 @@ def make_backend(*, workers: int | None = None, scheduler: str | None = None,
     if workers is not None:
         return DaskBackend.local(workers)
     return InProcessBackend(threads)
-
-
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise range_error(name, value, "-", "an integer in [1, inf)")
-    return int(value)
-
-
-def _positive_float(name: str, value, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not math.isfinite(value) or value <= 0:
-        raise range_error(name, value, unit, "(0, inf)")
-    return float(value)

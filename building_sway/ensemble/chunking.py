@@ -15,8 +15,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-from .backends import Backend, InProcessBackend, _positive_int
-from ..params import range_error
+from .backends import Backend, InProcessBackend
+from ..validation import positive_int, range_error
 
 __all__ = ["DEFAULT_BLOCKS_PER_CHUNK", "Progress", "ChunkedRun", "run_chunked",
            "auto_chunk_plan", "balanced_ranges", "chunk_ranges"]
@@ -213,7 +213,7 @@ def auto_chunk_plan(n_blocks: int, n_workers: int) -> list[tuple[int, int]]:
 def balanced_ranges(n_items: int, n_chunks: int) -> list[tuple[int, int]]:
     """``[start, stop)`` ranges of ``range(n_items)`` in ``n_chunks`` consecutive chunks whose
     sizes differ by at most one (the first ``n_items % n_chunks`` are the larger)."""
-    n_items, n_chunks = int(n_items), _positive_int("chunks", n_chunks)
+    n_items, n_chunks = int(n_items), positive_int("chunks", n_chunks)
     q, r = divmod(n_items, n_chunks)
     out, a = [], 0
     for i in range(min(n_chunks, n_items) if n_items else 0):
@@ -225,5 +225,5 @@ def balanced_ranges(n_items: int, n_chunks: int) -> list[tuple[int, int]]:
 
 def chunk_ranges(n_items: int, per_chunk: int) -> list[tuple[int, int]]:
     """``[start, stop)`` ranges of ``per_chunk`` consecutive items covering ``range(n_items)``."""
-    per_chunk = _positive_int("chunk size", per_chunk)
+    per_chunk = positive_int("chunk size", per_chunk)
     return [(a, min(a + per_chunk, n_items)) for a in range(0, n_items, per_chunk)]

@@ -57,7 +57,8 @@ from scipy.special import ndtr
 
 from .. import model
 from ..errors import ParameterError
-from ..params import Parameters, field_info, range_error, resolve_name
+from ..params import Parameters, field_info, resolve_name
+from ..validation import choice, positive, range_error
 from ..profile import TravelProfile
 from ..montecarlo.stats import PairwiseReduction, RunningMoments
 
@@ -549,11 +550,8 @@ def run_sweep(base: Parameters | None, axes: Sequence[SweepAxis], *, clearance: 
     from .resultstore import ResultStore, decode_arrays, encode_arrays
 
     base = Parameters() if base is None else base
-    if method not in METHODS:
-        raise range_error("method", method, "-", "one of " + ", ".join(map(repr, METHODS)))
-    if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or \
-            not math.isfinite(clearance) or clearance <= 0:
-        raise range_error("clearance", clearance, "m", "(0, inf)")
+    choice("method", method, METHODS)
+    clearance = positive("clearance", clearance, "m")
     axes = tuple(axes)
     if not axes:
         raise ParameterError("a sweep needs at least one --param NAME=START:STOP:COUNT")

@@ -58,7 +58,8 @@ import numpy as np
 
 from .. import jit, model, sway
 from ..errors import ParameterError
-from ..params import Parameters, range_error
+from ..params import Parameters
+from ..validation import integer, positive, range_error
 from ..profile import TravelProfile
 from .stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 
@@ -240,25 +241,6 @@ def _integer_multiple(name: str, value: float, unit_step: float, unit_name: str)
     return k
 
 
-def _check_positive(name: str, value, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise range_error(name, value, unit, "(0, inf)", "not a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise range_error(name, value, unit, "(0, inf)", "not finite")
-    if value <= 0.0:
-        raise range_error(name, value, unit, "(0, inf)")
-    return value
-
-
-def _check_int(name: str, value, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise range_error(name, value, "-", f"an integer in [{lo}, inf)", "not an integer")
-    if value < lo:
-        raise range_error(name, value, "-", f"an integer in [{lo}, inf)")
-    return int(value)
-
-
 @dataclass(frozen=True)
 class MonteCarloSettings:
     """Discretisation of a Monte Carlo run (validated; ``ParameterError`` names the field).
@@ -285,20 +267,20 @@ class MonteCarloSettings:
     noise_substeps: int = 1
 
     def __post_init__(self):
-        object.__setattr__(self, "dt", _check_positive("dt", self.dt, "s"))
-        object.__setattr__(self, "t_end", _check_positive("t_end", self.t_end, "s"))
+        object.__setattr__(self, "dt", positive("dt", self.dt, "s"))
+        object.__setattr__(self, "t_end", positive("t_end", self.t_end, "s"))
         _integer_multiple("t_end", self.t_end, self.dt, "dt")
         for name in ("output_every", "block_size", "noise_substeps"):
-            object.__setattr__(self, name, _check_int(name, getattr(self, name), 1))
+            object.__setattr__(self, name, integer(name, getattr(self, name), lo=1))
 
     @classmethod
     def with_output_step(cls, *, dt: float = DEFAULT_DT, dt_output: float | None = None,
                          **kwargs) -> "MonteCarloSettings":
         """Settings with an output step ``dt_output`` [s] (an integer multiple of ``dt``;
         default: every step)."""
-        dt = _check_positive("dt", dt, "s")
+        dt = positive("dt", dt, "s")
         every = 1 if dt_output is None else _integer_multiple(
-            "dt_output", _check_positive("dt_output", dt_output, "s"), dt, "dt")
+            "dt_output", positive("dt_output", dt_output, "s"), dt, "dt")
         return cls(dt=dt, output_every=every, **kwargs)
 
     @property
@@ -419,7 +401,7 @@ class ChunkResult:
 
 
 def _validate_run(n_samples, seed) -> tuple[int, int]:
-    return _check_int("n_samples", n_samples, 1), _check_int("seed", seed, 0)
+    return integer("n_samples", n_samples, lo=1), integer("seed", seed, lo=0)
 
 
 def _block_rng(seed: int, block: int) -> np.random.Generator:
@@ -444,7 +426,7 @@ def simulate_blocks(system: DrivenSystem, blocks: Iterable[int], *, seed: int, n
         if not 0 <= b < n_blocks:
             raise range_error("blocks", b, "-", f"an integer in [0, {n_blocks - 1}]",
                               f"{n_samples} samples make {n_blocks} blocks of {bsize}")
-    n_threads = _check_int("n_threads", n_threads, 1)
+    n_threads = integer("n_threads", n_threads, lo=1)
     kernel = system.get_kernel()
     n_out = len(st.times)
     ny = system.x0.shape[0] + 3
@@ -505,7 +487,7 @@ def simulate_paths(system: DrivenSystem, rng: np.random.Generator, n_paths: int
     diverged : ndarray (n_paths,) of bool
         Samples that reached a non-finite state.
     """
-    n_paths = _check_int("n_paths", n_paths, 1)
+    n_paths = integer("n_paths", n_paths, lo=1)
     if not isinstance(rng, np.random.Generator):
         raise range_error("rng", rng, "-", "a numpy.random.Generator")
     st = system.settings
@@ -619,8 +601,8 @@ def run_montecarlo(params: Parameters | None = None, *, n_samples: int = 1000, s
                                                    block_size=block_size,
                                                    noise_substeps=noise_substeps)
     n_blocks = -(-n_samples // settings.block_size)
-    n_threads = min(os.cpu_count() or 1, n_blocks) if n_threads is None else _check_int(
-        "n_threads", n_threads, 1)
+    n_threads = min(os.cpu_count() or 1, n_blocks) if n_threads is None else integer(
+        "n_threads", n_threads, lo=1)
     system = building_system(params, settings, coefficient_hook=coefficient_hook)
     callback, close = _progress_callback(progress, n_samples)
     try:
@@ -673,7 +655,7 @@ def step_accuracy(params: Parameters | None = None, *, n_samples: int = 1000, se
     (``noise_substeps = refine``) with the same seed, so both runs see the identical noise;
     the difference of their statistics is the step error of the coarse run alone.
     """
-    refine = _check_int("refine", refine, 2)
+    refine = integer("refine", refine, lo=2)
     coarse = run_montecarlo(params, n_samples=n_samples, seed=seed, dt=dt, t_end=t_end,
                             noise_substeps=refine, n_threads=n_threads, progress=False)
     fine = run_montecarlo(params, n_samples=n_samples, seed=seed, dt=dt / refine, t_end=t_end,

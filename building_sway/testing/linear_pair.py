@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..params import range_error
+from ..validation import positive, range_error, real
 from ..cosim.ssp import (
     ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
 )
@@ -60,12 +60,9 @@ class LinearPair:
 
     def __post_init__(self):
         for name in ("a1", "a2"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise range_error(name, v, "1/s", "(0, inf)")
+            positive(name, getattr(self, name), "1/s")
         for name in ("k1", "k2"):
-            if not math.isfinite(getattr(self, name)):
-                raise range_error(name, getattr(self, name), "1/s", "(-inf, inf)")
+            real(name, getattr(self, name), "1/s")
 
     @property
     def continuous_matrix(self) -> np.ndarray:
@@ -83,8 +80,7 @@ class LinearPair:
     def matrix(self, h: float, algorithm: str = "jacobi") -> np.ndarray:
         """Amplification matrix M of Eq. (3) for step h [s]; ``algorithm`` is ``"jacobi"``
         or ``"gauss-seidel"`` (lag 1 steps first)."""
-        if not (math.isfinite(h) and h > 0):
-            raise range_error("h", h, "s", "(0, inf)")
+        positive("h", h, "s")
         p1, g1 = self._lag(self.a1, self.k1, h)
         p2, g2 = self._lag(self.a2, self.k2, h)
         if algorithm == "jacobi":
