@@ -81,7 +81,7 @@ def compute_fig34(params: Parameters, *, zetas=ZETAS_FIG3, t_end: float = 60.0,
 def plot_fig3(fig: Fig34, path) -> Path:
     f, axes = plots.figure(2, 1, sharex=True, figsize=(7.5, 5.6))
     for ax, s, unit in ((axes[0], "q1", "m"), (axes[1], "uM", "m")):
-        ax.plot(fig.det.times, fig.det.state(s), color="k", lw=0.8, label="deterministic")
+        ax.plot(fig.det.times, fig.det.value(s), color="k", lw=0.8, label="deterministic")
         for i, (z, res) in enumerate(fig.el.items()):
             ax.plot(res.times, res.mean(s), lw=0.9, color=f"C{i}", label=f"EL mean, $\\zeta_f$={z:g}")
         ax.set_ylabel(f"{s} [{unit}]")
@@ -110,7 +110,7 @@ def plot_fig4(fig: Fig34, path) -> Path:
 
 def fig34_columns(fig: Fig34) -> dict[str, np.ndarray]:
     """CSV data of Figs. 3-4: deterministic q1, uM and EL means and variances per zeta_f."""
-    cols = {"time": fig.det.times, "det_q1": fig.det.state("q1"), "det_uM": fig.det.state("uM")}
+    cols = {"time": fig.det.times, "det_q1": fig.det.value("q1"), "det_uM": fig.det.value("uM")}
     for z, res in fig.el.items():
         for s in ("q1", "uM", "v0", "X"):
             cols[f"el_zf{z:g}_mean_{s}"] = res.mean(s)
@@ -166,8 +166,8 @@ def compute_mc_comparison(params: Parameters, *, zeta_f: float, n_samples: int, 
 
 def _curves(cmp: MCComparison):
     mc, el = cmp.mc, cmp.el
-    curves = [(f"Monte Carlo, {mc.n_samples} samples (+-2 SE)", mc.times, mc.labels, mc.mean,
-               mc.variance, mc.se_variance),
+    curves = [(f"Monte Carlo, {mc.n_samples} samples (+-2 SE)", mc.times, mc.labels, mc.means,
+               mc.variances, mc.se_variances),
               ("Gaussian equivalent linearization", el.times, el.labels, el.means,
                el.covariances.diagonal(axis1=1, axis2=2), None)]
     if cmp.closure is not None:
@@ -185,7 +185,7 @@ def plot_mc_means(cmp: MCComparison, path) -> Path:
             k = list(labels).index(s)
             ax.plot(t, mean[:, k], lw=0.9, color=f"C{i}", label=name)
             if se is not None:
-                sem = cmp.mc.se_mean[:, k]
+                sem = cmp.mc.se_means[:, k]
                 ax.fill_between(t, mean[:, k] - 2 * sem, mean[:, k] + 2 * sem, color=f"C{i}",
                                 alpha=0.2, lw=0)
         ax.set_ylabel(f"E[{s}] [m]")
@@ -223,11 +223,10 @@ def mc_columns(cmp: MCComparison) -> dict[str, np.ndarray]:
     mc, el = cmp.mc, cmp.el
     cols = {"time": mc.times}
     for s in mc.labels:
-        k = mc.labels.index(s)
-        cols[f"mc_mean_{s}"] = mc.mean[:, k]
-        cols[f"mc_se_mean_{s}"] = mc.se_mean[:, k]
-        cols[f"mc_var_{s}"] = mc.variance[:, k]
-        cols[f"mc_se_var_{s}"] = mc.se_variance[:, k]
+        cols[f"mc_mean_{s}"] = mc.mean(s)
+        cols[f"mc_se_mean_{s}"] = mc.se_mean(s)
+        cols[f"mc_var_{s}"] = mc.variance(s)
+        cols[f"mc_se_var_{s}"] = mc.se_variance(s)
         cols[f"el_mean_{s}"] = el.mean(s)
         cols[f"el_var_{s}"] = el.variance(s)
         if cmp.closure is not None:

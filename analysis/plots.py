@@ -57,10 +57,10 @@ def plot_deterministic(res, path):
     fig, axes = figure(2, 1, sharex=True)
     n = res.params.rope.n_modes
     for r in range(1, n + 1):
-        axes[0].plot(res.times, res.state(f"q{r}"), lw=0.8, label=f"$q_{r}$")
+        axes[0].plot(res.times, res.value(f"q{r}"), lw=0.8, label=f"$q_{r}$")
     axes[0].set_ylabel("rope modal amplitude [m]")
     axes[0].legend(fontsize=8)
-    axes[1].plot(res.times, res.state("uM"), lw=0.8, color="C3")
+    axes[1].plot(res.times, res.value("uM"), lw=0.8, color="C3")
     axes[1].set_ylabel("car $u_M$ [m]")
     axes[1].set_xlabel("time t [s]")
     for ax in axes:

@@ -72,8 +72,8 @@ def _frequency_claims(fig2: paper.Fig2) -> list[Claim]:
 
 def _deterministic_claims(det, fig2: paper.Fig2) -> list[Claim]:
     t = det.times
-    q = det.state("q1")
-    um = det.state("uM")
+    q = det.value("q1")
+    um = det.value("uM")
     t_c = fig2.crossing[0] if fig2.crossing else math.inf
     before = np.abs(q[t < t_c]).max()
     after = np.abs(q[t >= t_c]).max()
@@ -100,8 +100,8 @@ def _fig34_claims(fig: paper.Fig34) -> list[Claim]:
     det = fig.det
     zs = sorted(fig.el)
     # Fig. 3: the smaller zeta_f, the closer the EL means to the deterministic response
-    dist_q = [float(np.sqrt(np.mean((fig.el[z].mean("q1") - det.state("q1")) ** 2))) for z in zs]
-    dist_u = [float(np.sqrt(np.mean((fig.el[z].mean("uM") - det.state("uM")) ** 2))) for z in zs]
+    dist_q = [float(np.sqrt(np.mean((fig.el[z].mean("q1") - det.value("q1")) ** 2))) for z in zs]
+    dist_u = [float(np.sqrt(np.mean((fig.el[z].mean("uM") - det.value("uM")) ** 2))) for z in zs]
     mono = all(a < b for a, b in zip(dist_q, dist_q[1:])) and \
         all(a < b for a, b in zip(dist_u, dist_u[1:]))
     txt = ", ".join(f"zeta_f = {z:g}: {dq:.3f} m / {du * 1e3:.2f} mm" for z, dq, du in
@@ -143,19 +143,18 @@ def _mc_claims(cmps: list[paper.MCComparison]) -> list[Claim]:
         mc, el = c.mc, c.el
         t = mc.times
         early, late = t <= 30.0, t > 30.0
-        k = {s: mc.labels.index(s) for s in mc.labels}
         e = {}
         for s in ("q1", "uM"):
-            e[f"mean_{s}"] = _rel_err(el.mean(s), mc.mean[:, k[s]])
+            e[f"mean_{s}"] = _rel_err(el.mean(s), mc.mean(s))
             for name, m in (("early", early), ("late", late)):
-                e[f"var_{s}_{name}"] = _rel_err(el.variance(s), mc.variance[:, k[s]], m)
+                e[f"var_{s}_{name}"] = _rel_err(el.variance(s), mc.variance(s), m)
         # filter statistics: EL vs exact (they must be equal), MC vs exact in standard errors
         ex_err = max(_rel_err(el.variance("v0"), c.exact_var_v0),
                      _rel_err(el.variance("X"), c.exact_var_x))
-        z_v0 = np.abs(mc.variance[1:, k["v0"]] - c.exact_var_v0[1:]) / mc.se_variance[1:, k["v0"]]
-        z_x = np.abs(mc.variance[1:, k["X"]] - c.exact_var_x[1:]) / mc.se_variance[1:, k["X"]]
-        late_ratio = (float(np.mean(el.variance("uM")[late]) / np.mean(mc.variance[late, k["uM"]])),
-                      float(np.max(el.variance("uM")[late]) / np.max(mc.variance[late, k["uM"]])))
+        z_v0 = np.abs(mc.variance("v0")[1:] - c.exact_var_v0[1:]) / mc.se_variance("v0")[1:]
+        z_x = np.abs(mc.variance("X")[1:] - c.exact_var_x[1:]) / mc.se_variance("X")[1:]
+        late_ratio = (float(np.mean(el.variance("uM")[late]) / np.mean(mc.variance("uM")[late])),
+                      float(np.max(el.variance("uM")[late]) / np.max(mc.variance("uM")[late])))
         rows.append((c, e, ex_err, float(np.max(z_v0)), float(np.max(z_x)),
                      float(np.mean(z_v0 < 4)), float(np.mean(z_x < 4)), late_ratio))
     for c, e, ex_err, zv, zx, fv, fx, _ in rows:
@@ -207,7 +206,7 @@ def _mc_claims(cmps: list[paper.MCComparison]) -> list[Claim]:
         err = {}
         for name, res in (("EL", el), ("closure", cl)):
             for s in ("q1", "uM"):
-                err[name, s] = _rel_err(res.variance(s), mc.variance[:, mc.labels.index(s)], w)
+                err[name, s] = _rel_err(res.variance(s), mc.variance(s), w)
         claims.append(Claim(f"beyond the paper: 4th-order closure (zeta_f = {c.zeta_f:g})",
                             "(not in the paper) a non-Gaussian cumulant-neglect closure should "
                             "track Monte Carlo where Gaussian EL fails",
@@ -348,7 +347,7 @@ def _cosim_section(params: Parameters, out: Path, det, *, quick: bool):
         if not res.success:
             raise RuntimeError(f"co-simulation failed: {res.message}")
         ref = solve_deterministic(params, times=res.times)
-        rows.append((step, res, float(np.max(np.abs(res.values()[:, 0] - ref.state("q1"))))))
+        rows.append((step, res, float(np.max(np.abs(res.values()[:, 0] - ref.value("q1"))))))
     step, res, err = rows[-1]
     tol = 1e-4  # m; global error control from the output step 0.08 s
     glob = run_cosim(ssp, MasterConfig(step=0.08, t_end=t_end, record=("car.q1",),
@@ -356,12 +355,12 @@ def _cosim_section(params: Parameters, out: Path, det, *, quick: bool):
                                        error_order=2))
     if not glob.success:
         raise RuntimeError(f"co-simulation failed: {glob.message}")
-    g_ref = solve_deterministic(params, times=glob.times).state("q1")
-    g_err = float(np.max(np.abs(glob.column("car.q1") - g_ref)))
+    g_ref = solve_deterministic(params, times=glob.times).value("q1")
+    g_err = float(np.max(np.abs(glob.value("car.q1") - g_ref)))
     g_est = float(np.max(glob.error_estimates["car.q1"]))
     fixed_at_grid = float(np.max(np.abs(res.values()[::8, 0] - g_ref)))  # 0.01 s run
     fig, ax = plots.figure(1, 1)
-    ax.plot(det.times, det.state("q1"), color="k", lw=0.8, label="in-process solver")
+    ax.plot(det.times, det.value("q1"), color="k", lw=0.8, label="in-process solver")
     ax.plot(res.times, res.values()[:, 0], color="C1", lw=0.8, ls="--",
             label="co-simulation of the two FMUs, step 0.01 s")
     ax.set_xlabel("time t [s]")

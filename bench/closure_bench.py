@@ -123,7 +123,7 @@ def main(argv=None) -> int:
         mc_s = time.perf_counter() - w0
         k = mc.times >= 20.0
         i = mc.index("q1")
-        rel_se = float(np.max(mc.se_variance[k, i] / mc.variance[k, i]))
+        rel_se = float(np.max(mc.se_variances[k, i] / mc.variances[k, i]))
         n_1pct = int(np.ceil(4000 * (rel_se / 0.01) ** 2))
         out.update(mc_4000_s=mc_s, mc_threads=os.cpu_count(), mc_rel_se_var_q=rel_se,
                    mc_samples_for_1pct_se=n_1pct, mc_time_for_1pct_se_s=mc_s * n_1pct / 4000,

@@ -47,7 +47,7 @@ def _errors(res, mc, t_valid):
     out = {}
     for lab in STATES:
         i = mc.index(lab)
-        v, se = mc.variance[k, i], mc.se_variance[k, i]
+        v, se = mc.variances[k, i], mc.se_variances[k, i]
         d = np.abs(res.variance(lab)[k] - v)
         rel = d / v
         j = int(np.nanargmax(rel))

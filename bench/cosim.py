@@ -168,7 +168,7 @@ def bench_standard(ssp: Path, t_end: float, repeats: int) -> dict:
             master_fmpy_pythonfmu_cpp=split_run.elapsed * per - slave_python_us,
             by_method={k: v * 1e-9 * per for k, v in python_ns.items()}),
         target_fmi_layer_us=TARGET_US, meets_target=fmi_us <= TARGET_US,
-        q1_peak_m=float(abs(res.column("car.q1")).max()))
+        q1_peak_m=float(abs(res.value("car.q1")).max()))
 
 
 def _call_floor(system, n: int) -> float:

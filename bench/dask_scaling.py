@@ -228,13 +228,13 @@ def main(argv=None) -> dict:
                 if ref is None:
                     ref = stats
                 identical &= all(np.array_equal(getattr(stats, f), getattr(ref, f))
-                                 for f in ("mean", "variance", "se_mean", "se_variance"))
+                                 for f in ("means", "variances", "se_means", "se_variances"))
             for name, threads in (("engine_1_thread", 1), ("engine_2_threads", 2)):
                 t0 = time.perf_counter()
                 stats = mc.run_montecarlo(params, n_samples=n, seed=seed, n_threads=threads,
                                           progress=False)
                 walls[name].append(time.perf_counter() - t0)
-                identical &= bool(np.array_equal(stats.variance, ref.variance))
+                identical &= bool(np.array_equal(stats.variances, ref.variances))
     dask.close()
     probe_after = two_core_scaling()
     med = {k: statistics.median(v) for k, v in walls.items()}

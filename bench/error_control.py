@@ -135,12 +135,12 @@ def main() -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         ssp = write_standard_system(tmp / "standard.ssp", fmus=build_fmus(tmp / "fmus"))
-        ref = solve_deterministic(Parameters(), t_end=T_END, dt_output=GRID).state("q1")
+        ref = solve_deterministic(Parameters(), t_end=T_END, dt_output=GRID).value("q1")
 
         with load_system(ssp) as system:
             def error(res):
                 assert res.success, res.message
-                return float(np.max(np.abs(res.column("car.q1") - ref)))
+                return float(np.max(np.abs(res.value("car.q1") - ref)))
 
             fixed = []
             for h in (0.04, 0.02, 0.01, 0.005, 0.0025):
@@ -181,7 +181,7 @@ def main() -> dict:
                 gl.append({"tol": tol, "error_m": e,
                            "estimate_m": float(np.max(r.error_estimates["car.q1"])),
                            "error_at_estimate_points_m": float(np.max(np.abs(
-                               r.column("car.q1")[rows] - ref[rows]))),
+                               r.value("car.q1")[rows] - ref[rows]))),
                            "attempts_h_s": [a["step_s"] for a in r.attempts],
                            "order_ratios": [a.get("order_ratio") for a in r.attempts],
                            "fmu_steps": r.n_fmu_steps,
@@ -201,7 +201,7 @@ def main() -> dict:
             for k in [-1, *range(n_win)]:
                 r = run_scheduled(master_mod, system, lambda t, k=k: COARSE if
                                   k * WINDOW <= t + 1e-9 < (k + 1) * WINDOW else FINE)
-                signals[k] = r.column("car.q1") - ref
+                signals[k] = r.value("car.q1") - ref
             base = signals[-1]
             scale = (COARSE / FINE) ** p - 1
             d = np.array([(signals[k] - base) / scale for k in range(n_win)])  # at h = FINE

@@ -21,6 +21,7 @@ from . import jit, model
 from .errors import ParameterError, TooManyEvaluations
 from .params import Parameters, range_error
 from .profile import TravelProfile
+from .results import TrajectoryResult
 
 numba = jit.require_numba()
 
@@ -35,8 +36,9 @@ DEFAULT_ATOL = 1e-12
 
 
 @dataclass(frozen=True)
-class DeterministicResult:
-    """Response to harmonic sway.
+class DeterministicResult(TrajectoryResult):
+    """Response to harmonic sway (the result protocol of :mod:`building_sway.results`:
+    ``times``, ``labels``, ``value(label)``).
 
     Attributes
     ----------
@@ -66,12 +68,9 @@ class DeterministicResult:
     atol: float = DEFAULT_ATOL
     profile: TravelProfile | None = field(default=None, repr=False, compare=False)
 
-    def state(self, label: str) -> np.ndarray:
-        """One state component by label (``"q1"``, ``"uM_dot"``, ...)."""
-        try:
-            return self.states[:, self.labels.index(label)]
-        except ValueError:
-            raise KeyError(f"no state {label!r}; states: {', '.join(self.labels)}") from None
+    def value(self, label: str) -> np.ndarray:
+        """One state component by label (``"q1"``, ``"uM_dot"``, ...) [m or m/s]."""
+        return self.states[:, self.index(label)]
 
     def columns(self) -> dict[str, np.ndarray]:
         """CSV columns: time, q1, q1_dot, ..., qN, qN_dot, uM, uM_dot, L, omega1_hz, omegaM_hz."""
@@ -80,10 +79,10 @@ class DeterministicResult:
         L, V, a = prof.evaluate(self.times)
         cols = {"time": self.times}
         for r in range(1, n + 1):
-            cols[f"q{r}"] = self.state(f"q{r}")
-            cols[f"q{r}_dot"] = self.state(f"q{r}_dot")
-        cols["uM"] = self.state("uM")
-        cols["uM_dot"] = self.state("uM_dot")
+            cols[f"q{r}"] = self.value(f"q{r}")
+            cols[f"q{r}_dot"] = self.value(f"q{r}_dot")
+        cols["uM"] = self.value("uM")
+        cols["uM_dot"] = self.value("uM_dot")
         cols["L"] = L
         cols["omega1_hz"] = model.rope_frequencies(self.params, L, V, a)[..., 0] / (2 * math.pi)
         cols["omegaM_hz"] = model.car_frequency(self.params, L) / (2 * math.pi)

@@ -13,13 +13,15 @@ from . import model
 from .params import Parameters
 from .validation import positive, range_error
 from .profile import TravelProfile
+from .results import TrajectoryResult
 
 __all__ = ["FrequencyResult", "natural_frequencies", "crossing"]
 
 
 @dataclass(frozen=True)
-class FrequencyResult:
-    """Frequencies on a time grid.
+class FrequencyResult(TrajectoryResult):
+    """Frequencies on a time grid (the result protocol: ``labels`` are the CSV columns
+    ``L``, ``omega1_hz`` .. ``omegaN_hz``, ``omegaM_hz``; ``value(label)``).
 
     Attributes
     ----------
@@ -35,6 +37,15 @@ class FrequencyResult:
     rope_hz: np.ndarray
     car_hz: np.ndarray
     params: Parameters
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """``L``, ``omega1_hz`` .. ``omegaN_hz``, ``omegaM_hz``."""
+        return ("L", *(f"omega{r + 1}_hz" for r in range(self.rope_hz.shape[1])), "omegaM_hz")
+
+    def value(self, label: str) -> np.ndarray:
+        """The column ``label`` over :attr:`times` (m or Hz)."""
+        return self.columns()[self.labels[self.index(label)]]
 
     def columns(self) -> dict[str, np.ndarray]:
         """CSV columns: time, L, omega1_hz .. omegaN_hz, omegaM_hz."""

@@ -476,10 +476,10 @@ def test_paper_case_tracks_monte_carlo(zeta_f):
     k = mc.times >= 20.0
     for lab, rel in (("q1", 0.03), ("uM", 0.10)):
         i = mc.index(lab)
-        v, se = mc.variance[k, i], mc.se_variance[k, i]
+        v, se = mc.variances[k, i], mc.se_variances[k, i]
         assert np.all(np.abs(cl.variance(lab)[k] - v) <= rel * v + 4.0 * se), lab
     i = mc.index("q1")
-    assert np.max(np.abs(ge.variance("q1")[k] - mc.variance[k, i]) / mc.variance[k, i]) > 1.0
+    assert np.max(np.abs(ge.variance("q1")[k] - mc.variances[k, i]) / mc.variances[k, i]) > 1.0
 
 
 def test_compiled_caches_are_stamped_with_their_sources():

@@ -44,14 +44,13 @@ def test_ensemble_matches_in_process_montecarlo(narrowband_ssp):
                         dt_output=out, progress=False)
     np.testing.assert_allclose(mc.times, cos.times, rtol=0, atol=1e-12)
     # both start from the same deterministic state
-    np.testing.assert_allclose(cos.mean[0], mc.mean[0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(cos.means[0], mc.means[0], rtol=0, atol=1e-15)
     for label in ("q1", "uM"):
-        i, j = cos.index(label), mc.index(label)
         for stat, se in (("mean", "se_mean"), ("variance", "se_variance")):
-            a, b = getattr(cos, stat)[1:, i], getattr(mc, stat)[1:, j]
-            tol = 4.0 * np.hypot(getattr(cos, se)[1:, i], getattr(mc, se)[1:, j])
+            a, b = getattr(cos, stat)(label)[1:], getattr(mc, stat)(label)[1:]
+            tol = 4.0 * np.hypot(getattr(cos, se)(label)[1:], getattr(mc, se)(label)[1:])
             assert np.all(np.abs(a - b) <= tol), (label, stat, (a - b) / tol * 4)
-        assert np.all(cos.variance[1:, i] > 0)
+        assert np.all(cos.variance(label)[1:] > 0)
 
 
 def test_ensemble_is_bit_identical_for_any_worker_count(narrowband_ssp):
@@ -60,16 +59,16 @@ def test_ensemble_is_bit_identical_for_any_worker_count(narrowband_ssp):
                                                             block_size=2, n_workers=1))
     two = run_cosim_ensemble(narrowband_ssp, EnsembleConfig(master=master, n_samples=5, seed=3,
                                                             block_size=2, n_workers=2))
-    np.testing.assert_array_equal(one.mean, two.mean)
-    np.testing.assert_array_equal(one.variance, two.variance)
+    np.testing.assert_array_equal(one.means, two.means)
+    np.testing.assert_array_equal(one.variances, two.variances)
     # and equal to the statistics of five separate runs with seeds 3..7
     with load_system(narrowband_ssp) as system:
         runs = [run_cosim(system, MasterConfig(step=0.05, t_end=0.5, record=("car.q1",)),
-                          parameters={"building.seed": s}).column("car.q1") for s in range(3, 8)]
+                          parameters={"building.seed": s}).value("car.q1") for s in range(3, 8)]
     runs = np.array(runs)
     i = one.index("q1")
-    np.testing.assert_allclose(one.mean[:, i], runs.mean(axis=0), rtol=1e-12, atol=1e-20)
-    np.testing.assert_allclose(one.variance[1:, i], runs.var(axis=0, ddof=1)[1:], rtol=1e-9,
+    np.testing.assert_allclose(one.means[:, i], runs.mean(axis=0), rtol=1e-12, atol=1e-20)
+    np.testing.assert_allclose(one.variances[1:, i], runs.var(axis=0, ddof=1)[1:], rtol=1e-9,
                                atol=0)
 
 
@@ -87,7 +86,7 @@ def test_failed_runs_are_counted_and_reported(small_fmus, tmp_path):
     assert stats.labels == ("lag1.y", "lag2.y")
     assert "2 of 2 runs failed; the first (sample 0, seed 3) at t = 0.3 s" in stats.message
     assert "fmi2Error" in stats.message
-    assert np.all(np.isfinite(stats.mean[:4])) and np.all(np.isnan(stats.mean[4:]))
+    assert np.all(np.isfinite(stats.means[:4])) and np.all(np.isnan(stats.means[4:]))
 
 
 @pytest.mark.parametrize("kwargs, match", [

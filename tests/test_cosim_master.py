@@ -144,15 +144,15 @@ def test_observed_threshold_matches_spectral_radius(strong_system, algorithm):
 
 def test_recording_structured_array_and_csv(weak_system, tmp_path):
     res = run_cosim(weak_system, MasterConfig(step=0.05, t_end=2.0, record_every=4))
-    assert res.names == ("lag1.y", "lag2.y")  # default: every Real output
+    assert res.labels == ("lag1.y", "lag2.y")  # default: every Real output
     assert res.data.dtype.names == ("time", "lag1.y", "lag2.y")
     np.testing.assert_allclose(res.times, np.arange(11) * 0.2, rtol=0, atol=1e-15)
     path = res.to_csv(tmp_path / "out.csv")
     back = read_csv(path)
     assert list(back) == ["time", "lag1.y", "lag2.y"]
-    np.testing.assert_array_equal(back["lag2.y"], res.column("lag2.y"))
+    np.testing.assert_array_equal(back["lag2.y"], res.value("lag2.y"))
     with pytest.raises(KeyError, match="was not recorded"):
-        res.column("lag1.u")
+        res.value("lag1.u")
 
 
 def test_master_reuses_instances_with_reset(weak_system):

@@ -78,7 +78,7 @@ def test_master_equals_libcosimpy(harmonic_ssp, harmonic_run):
     slaves = {name: execution.slave_index_from_instance_name(name) for name in ("building", "car")}
     refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
             for name, i in slaves.items()}
-    names = harmonic_run.names
+    names = harmonic_run.labels
     osp = np.empty((round(T_END / H), len(names)))
     for k in range(osp.shape[0]):
         assert execution.step()
@@ -96,11 +96,11 @@ def test_harmonic_matches_deterministic_solver(harmonic_run):
     params = Parameters().replace(car_mass=550.0)
     ref = solve_deterministic(params, times=harmonic_run.times, rtol=1e-11, atol=1e-13)
     assert ref.success, ref.message
-    err_q = np.max(np.abs(harmonic_run.column("car.q1") - ref.state("q1")))
-    err_u = np.max(np.abs(harmonic_run.column("car.uM") - ref.state("uM")))
+    err_q = np.max(np.abs(harmonic_run.value("car.q1") - ref.value("q1")))
+    err_u = np.max(np.abs(harmonic_run.value("car.uM") - ref.value("uM")))
     assert err_q < 1e-4, err_q
     assert err_u < 1e-4, err_u
-    np.testing.assert_allclose(harmonic_run.column("building.v0"),
+    np.testing.assert_allclose(harmonic_run.value("building.v0"),
                                0.3 * np.sin(2 * np.pi * 0.25 * harmonic_run.times),
                                rtol=0, atol=1e-14)
 
@@ -136,8 +136,8 @@ def test_error_control_rejects_and_meets_the_fixed_step_accuracy(harmonic_ssp):
                                                record_every=round(out / H)))
     assert ec.success, ec.message
     assert ec.n_rejected > 0
-    err_ec = np.max(np.abs(ec.column("car.q1") - ref.state("q1")))
-    err_fixed = np.max(np.abs(fixed.column("car.q1") - ref.state("q1")))
+    err_ec = np.max(np.abs(ec.value("car.q1") - ref.value("q1")))
+    err_fixed = np.max(np.abs(fixed.value("car.q1") - ref.value("q1")))
     assert err_ec <= 1.05 * err_fixed, (err_ec, err_fixed)
     assert ec.n_steps < fixed.n_steps
 
@@ -168,16 +168,16 @@ def test_global_error_control_beats_the_fixed_step(harmonic_ssp, harmonic_run):
                                              error_control=1e-4, error_estimate="global",
                                              error_order=2))
     assert res.success, res.message
-    ref = solve_deterministic(params, times=res.times, rtol=1e-11, atol=1e-13).state("q1")
-    err = np.max(np.abs(res.column("car.q1") - ref))
+    ref = solve_deterministic(params, times=res.times, rtol=1e-11, atol=1e-13).value("q1")
+    err = np.max(np.abs(res.value("car.q1") - ref))
     assert err <= 1e-4, err
     # the estimates sit at every other output point (4h = 0.16 s): compared there
     rows = np.searchsorted(res.times, res.error_estimates["time"] - 1e-9)
     np.testing.assert_allclose(res.times[rows], res.error_estimates["time"], atol=1e-12)
-    at = np.abs(res.column("car.q1")[rows] - ref[rows])
+    at = np.abs(res.value("car.q1")[rows] - ref[rows])
     assert float(np.max(res.error_estimates["car.q1"])) == pytest.approx(np.max(at), rel=0.1)
     assert 0.9 < res.attempts[-1]["order_ratio"] / 4 < 1.1  # global order 2 measured
-    fixed = harmonic_run.column("car.q1")[::8]  # step 0.01 s on the same 0.08 s grid
+    fixed = harmonic_run.value("car.q1")[::8]  # step 0.01 s on the same 0.08 s grid
     np.testing.assert_allclose(harmonic_run.times[::8], res.times, rtol=0, atol=1e-12)
     assert np.max(np.abs(fixed - ref)) > err
     assert harmonic_run.n_fmu_steps > 2 * res.n_fmu_steps, (harmonic_run.n_fmu_steps,

@@ -26,8 +26,8 @@ def test_default_tolerance_is_converged(paper_case):
     """Halving the tolerances changes q by less than 1e-8 m (the solver's stated accuracy)."""
     half = solve_deterministic(P, rtol=DEFAULT_RTOL / 2, atol=DEFAULT_ATOL / 2)
     assert paper_case.success and half.success
-    assert np.max(np.abs(half.state("q1") - paper_case.state("q1"))) < 1e-8
-    assert np.max(np.abs(half.state("uM") - paper_case.state("uM"))) < 1e-9
+    assert np.max(np.abs(half.value("q1") - paper_case.value("q1"))) < 1e-8
+    assert np.max(np.abs(half.value("uM") - paper_case.value("uM"))) < 1e-9
 
 
 def test_independent_implicit_integrator_with_restarts_agrees():
@@ -59,14 +59,14 @@ def test_independent_implicit_integrator_with_restarts_agrees():
 
 
 def test_response_is_smooth_and_resonates_after_the_crossing(paper_case):
-    t, q, qd = paper_case.times, paper_case.state("q1"), paper_case.state("q1_dot")
+    t, q, qd = paper_case.times, paper_case.value("q1"), paper_case.value("q1_dot")
     assert np.all(np.isfinite(paper_case.states))
     # smooth: q_dot is the derivative of q (central differences on the 0.05 s grid)
     assert np.max(np.abs(np.gradient(q, t)[1:-1] - qd[1:-1])) < 0.02 * np.max(np.abs(qd))
     t_c, _ = crossing(P)
     before, after = np.abs(q[t < t_c]).max(), np.abs(q[t >= t_c]).max()
     assert after > 1.8 * before
-    um = paper_case.state("uM")
+    um = paper_case.value("uM")
     assert np.abs(um[t >= t_c]).max() > 2 * np.abs(um[t < t_c]).max()
 
 
@@ -100,8 +100,8 @@ def test_small_amplitude_fixed_length_exact_forced_response():
     c1 = -qp0
     c2 = (z * w * c1 - qpd0) / wd
     q = qp + np.exp(-z * w * t) * (c1 * np.cos(wd * t) + c2 * np.sin(wd * t))
-    assert_allclose(res.state("q1"), q, rtol=0, atol=1e-9)
-    assert np.all(res.state("uM") == 0.0)
+    assert_allclose(res.value("q1"), q, rtol=0, atol=1e-9)
+    assert np.all(res.value("uM") == 0.0)
 
 
 def test_n_modes_run():
@@ -109,7 +109,7 @@ def test_n_modes_run():
     assert res.success and res.states.shape == (101, 6)
     assert res.labels == ["q1", "q2", "q1_dot", "q2_dot", "uM", "uM_dot"]
     # mode 2 is forced (beta2 != 0) and coupled; its amplitude stays far below mode 1's
-    assert 0 < np.abs(res.state("q2")).max() < np.abs(res.state("q1")).max()
+    assert 0 < np.abs(res.value("q2")).max() < np.abs(res.value("q1")).max()
 
 
 def test_divergence_is_reported_not_hidden():

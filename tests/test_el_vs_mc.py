@@ -17,13 +17,11 @@ def test_el_and_mc_agree_on_the_filter_statistics_within_4_standard_errors():
     el = equivalent_linearization(p, times=mc.times)
     assert mc.success and el.success
     for s in ("v0", "X", "v0_dot"):
-        k = mc.labels.index(s)
-        z_var = np.abs(el.variance(s)[1:] - mc.variance[1:, k]) / mc.se_variance[1:, k]
-        z_mean = np.abs(el.mean(s)[1:] - mc.mean[1:, k]) / mc.se_mean[1:, k]
+        z_var = np.abs(el.variance(s)[1:] - mc.variance(s)[1:]) / mc.se_variance(s)[1:]
+        z_mean = np.abs(el.mean(s)[1:] - mc.mean(s)[1:]) / mc.se_mean(s)[1:]
         assert z_var.max() < 4.0, (s, z_var.max())
         assert z_mean.max() < 4.0, (s, z_mean.max())
     # early in the run (before the resonance) the rope's mean agrees too
-    k = mc.labels.index("q1")
     early = mc.times <= 10.0
-    z = np.abs(el.mean("q1")[early][1:] - mc.mean[early, k][1:]) / mc.se_mean[early, k][1:]
+    z = np.abs(el.mean("q1")[early][1:] - mc.mean("q1")[early][1:]) / mc.se_mean("q1")[early][1:]
     assert z.max() < 4.0

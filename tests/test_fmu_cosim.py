@@ -43,7 +43,7 @@ def errors(fmus, reference):
             sw.free()
             stride = round(0.04 / h)
             np.testing.assert_allclose(times[::stride], reference.times, rtol=0, atol=1e-9)
-            out[jerk, h] = float(np.max(np.abs(values[::stride, 0] - reference.state("q1"))))
+            out[jerk, h] = float(np.max(np.abs(values[::stride, 0] - reference.value("q1"))))
     return out
 
 

@@ -78,7 +78,7 @@ def _small_result(chunks, order=None, n_threads=1):
 
 
 def _assert_identical(a, b):
-    for field in ("mean", "variance", "se_mean", "se_variance"):
+    for field in ("means", "variances", "se_means", "se_variances"):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
 
 
@@ -113,12 +113,12 @@ def test_progress_callback_and_result_layout():
                             dt_output=2 * mc.DEFAULT_DT, progress=lambda d, t: calls.append((d, t)))
     assert calls == [(16, 40), (32, 40), (40, 40)]
     assert res.labels == tuple(model.state_labels(1))
-    assert res.mean.shape == (15, 7) and res.times.shape == (15,)
+    assert res.means.shape == (15, 7) and res.times.shape == (15,)
     assert_allclose(res.times, np.arange(15) * 2 / 28, rtol=0.0, atol=1e-15)
     # the start is deterministic: rope and car at rest, filter at sway.initial_state
-    assert_allclose(res.mean[0], np.r_[np.zeros(4), sway.initial_state(P0.sway)], rtol=0.0,
+    assert_allclose(res.means[0], np.r_[np.zeros(4), sway.initial_state(P0.sway)], rtol=0.0,
                     atol=0.0)
-    assert_allclose(res.variance[0], 0.0, rtol=0.0, atol=0.0)
+    assert_allclose(res.variances[0], 0.0, rtol=0.0, atol=0.0)
     assert set(res.to_columns()) >= {"t", "mean_q1", "var_uM", "se_mean_v0", "se_var_X"}
 
 
@@ -139,8 +139,8 @@ def test_generic_kernel_equals_the_specialised_one():
 def test_several_modes_run():
     params = P0.replace(n_modes=2)
     res = mc.run_montecarlo(params, n_samples=8, seed=1, t_end=2.0, progress=False)
-    assert res.success and res.mean.shape == (57, 9)
-    assert np.all(np.isfinite(res.variance))
+    assert res.success and res.means.shape == (57, 9)
+    assert np.all(np.isfinite(res.variances))
 
 
 # --- divergence and instability -----------------------------------------------------------
@@ -168,8 +168,8 @@ def test_diverging_samples_are_reported_with_time_and_sample():
     t_bad = float(res.message.split("t = ")[1].split(" s")[0])
     assert 0.0 < t_bad < 12.0
     assert " in sample " in res.message
-    assert np.all(np.isfinite(res.mean[res.times < t_bad]))
-    assert not np.all(np.isfinite(res.mean[-1]))
+    assert np.all(np.isfinite(res.means[res.times < t_bad]))
+    assert not np.all(np.isfinite(res.means[-1]))
 
 
 # --- same noise paths at a finer step -----------------------------------------------------
@@ -177,8 +177,8 @@ def test_refined_run_sees_the_same_filter_paths():
     acc = mc.step_accuracy(P0, n_samples=32, seed=4, refine=2, t_end=60.0, n_threads=1)
     coarse, fine = acc.coarse, acc.fine
     f = slice(4, 7)  # v0, v0_dot, X: sampled exactly, identical paths
-    assert np.array_equal(coarse.mean[:, f], fine.mean[:, f])
-    assert np.array_equal(coarse.variance[:, f], fine.variance[:, f])
+    assert np.array_equal(coarse.means[:, f], fine.means[:, f])
+    assert np.array_equal(coarse.variances[:, f], fine.variances[:, f])
     assert_allclose(acc.variance_error[f], 0.0, rtol=0.0, atol=0.0)
     # the mechanical states differ by the step error only: 1.6e-3 of the curves' peaks here
     # (32 samples and refine = 2; the benchmark's 1000 samples and refine = 8 give ~3e-4)
@@ -233,8 +233,8 @@ def test_linear_limit_matches_exact_moments():
     mean, cov = _exact_linear_moments(B, d, y0, 2.5, len(res.times))
     var = np.einsum("tii->ti", cov)
     assert var[-1, 0] > 10 * var[1, 0]  # the resonant rope mode builds up
-    _within_k_se(res.mean[1:], mean[1:], res.se_mean[1:], "linear mean")
-    _within_k_se(res.variance[1:], var[1:], res.se_variance[1:], "linear variance")
+    _within_k_se(res.means[1:], mean[1:], res.se_means[1:], "linear mean")
+    _within_k_se(res.variances[1:], var[1:], res.se_variances[1:], "linear variance")
 
 
 def test_filter_statistics_of_the_papers_case_are_exact():
@@ -244,10 +244,10 @@ def test_filter_statistics_of_the_papers_case_are_exact():
     t = res.times[1:]
     mean, cov = sway.mean_and_covariance(params.sway, t)
     f = slice(4, 7)  # v0, v0_dot, X
-    _within_k_se(res.mean[1:, f], mean, res.se_mean[1:, f], "filter mean")
-    _within_k_se(res.variance[1:, f], np.einsum("tii->ti", cov), res.se_variance[1:, f],
+    _within_k_se(res.means[1:, f], mean, res.se_means[1:, f], "filter mean")
+    _within_k_se(res.variances[1:, f], np.einsum("tii->ti", cov), res.se_variances[1:, f],
                  "filter variance")
-    assert res.variance[-1, 4] > 0.6 * 0.045  # Var[v0] heads for A0^2/2 = 0.045 m^2 (Eq. 3.3)
+    assert res.variances[-1, 4] > 0.6 * 0.045  # Var[v0] heads for A0^2/2 = 0.045 m^2 (Eq. 3.3)
 
 
 # --- Duffing oscillator through the same scheme --------------------------------------------

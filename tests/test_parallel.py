@@ -40,7 +40,7 @@ BPC = 16  # blocks per chunk: 8 chunks of 1024 samples
 
 
 def _assert_identical(a, b):
-    for name in ("mean", "variance", "se_mean", "se_variance"):
+    for name in ("means", "variances", "se_means", "se_variances"):
         x, y = getattr(a, name), getattr(b, name)
         assert np.array_equal(x, y), f"{name} differs: max |diff| = {np.max(np.abs(x - y)):.3g}"
     assert a.n_samples == b.n_samples and a.success and b.success
@@ -181,8 +181,8 @@ def test_killed_client_resumes_identically(tmp_path, cli_main, capsys):
     assert f"{25 - n_done} of 25 chunks computed, {n_done} reused" in out
     ref = mc.run_montecarlo(P0, n_samples=12800, seed=3, dt_output=7 * ST.dt, progress=False)
     cols = read_csv(csv)
-    assert np.array_equal(cols["var_q1"], ref.variance[:, 0])
-    assert np.array_equal(cols["se_var_uM"], ref.se_variance[:, ref.index("uM")])
+    assert np.array_equal(cols["var_q1"], ref.variances[:, 0])
+    assert np.array_equal(cols["se_var_uM"], ref.se_variances[:, ref.index("uM")])
 
 
 # --- refusing wrong directories -------------------------------------------------------------
@@ -369,8 +369,8 @@ def test_montecarlo_command_on_a_scheduler(dask_backend, reference, tmp_path, cl
                                      for p in ("mean", "var", "se_mean", "se_var")]
     for s in labels:
         k = reference.index(s)
-        assert np.array_equal(cols[f"mean_{s}"], reference.mean[:, k])
-        assert np.array_equal(cols[f"se_var_{s}"], reference.se_variance[:, k])
+        assert np.array_equal(cols[f"mean_{s}"], reference.means[:, k])
+        assert np.array_equal(cols[f"se_var_{s}"], reference.se_variances[:, k])
     assert "Dask scheduler" in out and png.stat().st_size > 10_000
 
 

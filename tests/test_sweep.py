@@ -167,8 +167,8 @@ def test_path_chunks_merge_exactly_and_match_the_engine():
     ref = mc.run_montecarlo(P0, n_samples=90, seed=2, t_end=10.0, block_size=16,
                             progress=False)
     k = ref.index("uM")
-    assert_allclose(a.envelope.mean_u, ref.mean[:, k], rtol=1e-12, atol=1e-18)
-    assert_allclose(a.var[:, 1], ref.variance[:, k], rtol=1e-9, atol=1e-22)
+    assert_allclose(a.envelope.mean_u, ref.means[:, k], rtol=1e-12, atol=1e-18)
+    assert_allclose(a.var[:, 1], ref.variances[:, k], rtol=1e-9, atol=1e-22)
 
 
 def _independent_maxima(params, n_paths, rng, dt=ST.dt, t_end=ST.t_end):

@@ -176,7 +176,7 @@ def _cmd_cosim(args) -> int:
     if not res.success:
         raise IntegrationError(f"{res.message} (results up to t = {res.t_reached:.6g} s written "
                                f"to {args.output})")
-    print(f"wrote {args.output}: {len(res.data)} rows x {len(res.names)} outputs; "
+    print(f"wrote {args.output}: {len(res.data)} rows x {len(res.labels)} outputs; "
           f"{res.message}; {res.n_fmu_steps} FMU steps in {res.elapsed:.3g} s")
     return 0
 
@@ -198,9 +198,9 @@ def _cmd_ensemble(args) -> int:
         args.system, ens, backend=backend, results=results, resume=resume,
         recompute_corrupt=args.recompute_corrupt))
     stats = run.statistics
-    write_csv(args.output, statistics_columns(stats.times, stats.labels, stats.mean,
-                                              stats.variance, stats.se_mean,
-                                              stats.se_variance))
+    write_csv(args.output, statistics_columns(stats.times, stats.labels, stats.means,
+                                              stats.variances, stats.se_means,
+                                              stats.se_variances))
     if not stats.success:
         raise IntegrationError(f"{stats.message} (statistics written to {args.output})")
     print(f"wrote {args.output}: {len(stats.times)} times x {len(stats.labels)} outputs; "

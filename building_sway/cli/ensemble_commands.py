@@ -62,18 +62,18 @@ def _cmd_montecarlo(args) -> int:
     st = out.statistics
     if not st.success:
         raise CommandError(st.message)
-    write_csv(args.output, statistics_columns(st.times, st.labels, st.mean, st.variance,
-                                              st.se_mean, st.se_variance))
+    write_csv(args.output, statistics_columns(st.times, st.labels, st.means, st.variances,
+                                              st.se_means, st.se_variances))
     if args.plot:
         from analysis.plots import plot_moments
 
-        plot_moments([(f"Monte Carlo, {n_samples} samples", st.times, st.labels, st.mean,
-                       st.variance, st.se_variance)], args.plot)
+        plot_moments([(f"Monte Carlo, {n_samples} samples", st.times, st.labels, st.means,
+                       st.variances, st.se_variances)], args.plot)
     i = st.index("q1")
     run = out.run
     where = f"; chunks in {out.results_dir}" if out.results_dir else ""
     print(f"wrote {args.output}: {len(st.times)} rows, {n_samples} samples (seed {seed}); "
-          f"peak Var[q1] = {st.variance[:, i].max():.4g} m^2; {run.backend}: "
+          f"peak Var[q1] = {st.variances[:, i].max():.4g} m^2; {run.backend}: "
           f"{len(run.computed)} of {run.n_chunks} chunks computed, {len(run.reused)} reused, "
           f"{run.wall_s:.1f} s{where}")
     return 0

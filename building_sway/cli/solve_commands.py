@@ -31,7 +31,7 @@ def _cmd_deterministic(args) -> int:
         from analysis.plots import plot_deterministic
 
         plot_deterministic(res, args.plot)
-    q = res.state("q1")
+    q = res.value("q1")
     i = int(abs(q).argmax())
     print(f"wrote {args.output}: {len(res.times)} rows; peak |q1| = {abs(q[i]):.4g} m at "
           f"t = {res.times[i]:.4g} s")
@@ -74,8 +74,8 @@ def _cmd_linearize(args) -> int:
         from analysis.plots import plot_moments
 
         plot_moments([(args.method, res.times, res.labels, res.means, var, None)], args.plot)
-    i = res.labels.index("q1")
-    print(f"wrote {args.output}: {len(res.times)} rows; peak Var[q1] = {var[:, i].max():.4g} m^2")
+    print(f"wrote {args.output}: {len(res.times)} rows; peak Var[q1] = "
+          f"{res.variance('q1').max():.4g} m^2")
     return 0
 
 

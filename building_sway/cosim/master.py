@@ -82,6 +82,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import FMIStatusError, ParameterError, RunStopped, SystemFileError
+from ..results import TrajectoryResult
 from ..validation import choice, integer, non_negative, positive, range_error, real
 from .coupling import Coupler
 from .extrapolation import run_global_error_control
@@ -215,16 +216,17 @@ class MasterConfig:
 
 
 @dataclass(frozen=True)
-class CosimResult:
-    """Outcome of a co-simulation run.
+class CosimResult(TrajectoryResult):
+    """Outcome of a co-simulation run (the result protocol of :mod:`building_sway.results`:
+    ``times``, ``labels``, ``value(label)``).
 
     Attributes
     ----------
     data : ndarray, structured
         One row per recorded communication point: field ``time`` [s] and one field per
         recorded output ``"<component>.<variable>"`` (units of the FMU variable).
-    names : tuple of str
-        The recorded outputs, in column order.
+    labels : tuple of str
+        The recorded outputs ``"<component>.<variable>"``, in column order.
     success : bool
         False when an FMU failed or the outputs diverged; ``message`` says where.
     message : str
@@ -262,7 +264,7 @@ class CosimResult:
     """
 
     data: np.ndarray
-    names: tuple[str, ...]
+    labels: tuple[str, ...]
     success: bool
     message: str
     t_reached: float
@@ -284,20 +286,25 @@ class CosimResult:
         """Recorded times [s]."""
         return np.asarray(self.data["time"])
 
-    def column(self, name: str) -> np.ndarray:
-        """One recorded output by name (``KeyError`` listing the recorded ones)."""
-        if name not in self.names:
-            raise KeyError(f"{name!r} was not recorded; recorded: {', '.join(self.names)}")
-        return np.asarray(self.data[name])
+    def index(self, label: str) -> int:
+        """Column of a recorded output (``KeyError`` listing the recorded ones)."""
+        if label not in self.labels:
+            raise KeyError(f"{label!r} was not recorded; recorded: {', '.join(self.labels)}")
+        return self.labels.index(label)
+
+    def value(self, label: str) -> np.ndarray:
+        """One recorded output ``"<component>.<variable>"`` over :attr:`times`."""
+        self.index(label)
+        return np.asarray(self.data[label])
 
     def values(self) -> np.ndarray:
-        """Recorded outputs as a plain ``(n_rows, n_names)`` array."""
-        return np.column_stack([self.data[n] for n in self.names]) if self.names else \
+        """Recorded outputs as a plain ``(n_rows, n_labels)`` array."""
+        return np.column_stack([self.data[n] for n in self.labels]) if self.labels else \
             np.empty((len(self.data), 0))
 
     def columns(self) -> dict[str, np.ndarray]:
         """CSV columns: ``time``, then ``<component>.<variable>`` per recorded output."""
-        return {"time": self.times, **{n: self.column(n) for n in self.names}}
+        return {"time": self.times, **{n: self.value(n) for n in self.labels}}
 
     def to_csv(self, path) -> Any:
         """Write :meth:`columns` as CSV (atomic write); returns the path."""
@@ -485,7 +492,7 @@ class Master:
         if recorder is None:
             recorder = Recorder(self.record_names, [0] * len(self.record_names), 1)
         return CosimResult(
-            data=recorder.table(), names=self.record_names, success=success, message=message,
+            data=recorder.table(), labels=self.record_names, success=success, message=message,
             t_reached=t_reached, n_steps=stats["n_steps"], n_rejected=stats["n_rejected"],
             n_fmu_steps=stats["n_fmu_steps"], min_step=stats["min_step"], warnings=warnings,
             order=self.order if cfg.algorithm == "gauss-seidel" else tuple(self.system.components),

@@ -643,7 +643,7 @@ def compare_statistics(coarse: EnsembleStatistics, fine: EnsembleStatistics
         err = np.max(np.abs(a - b), axis=0)
         return np.where(peak > 0, err / np.where(peak > 0, peak, 1.0), np.where(err > 0, np.inf, 0))
 
-    return rel(coarse.mean, fine.mean), rel(coarse.variance, fine.variance)
+    return rel(coarse.means, fine.means), rel(coarse.variances, fine.variances)
 
 
 def step_accuracy(params: Parameters | None = None, *, n_samples: int = 1000, seed: int = 0,

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from ..results import StatisticsResult
+
 __all__ = ["RunningMoments", "PairwiseReduction", "EnsembleStatistics"]
 
 
@@ -276,7 +278,7 @@ class PairwiseReduction:
 
 
 @dataclass(frozen=True)
-class EnsembleStatistics:
+class EnsembleStatistics(StatisticsResult):
     """Per-time ensemble statistics of a Monte Carlo run of Eqs. (3.4)-(3.6).
 
     Attributes
@@ -288,9 +290,11 @@ class EnsembleStatistics:
         uM_dot [m/s], v0 [m], v0_dot [m/s], X [m/s^2].
     n_samples : int
         Number of sample paths.
-    mean, variance : ndarray (n_times, n_states)
-        Sample mean and unbiased sample variance (units of the state and its square).
-    se_mean, se_variance : ndarray (n_times, n_states)
+    means, variances : ndarray (n_times, n_states)
+        Sample mean and unbiased sample variance (units of the state and its square); per
+        state also :meth:`mean`, :meth:`variance`, :meth:`std` (the result protocol,
+        :class:`building_sway.results.StatisticsResult`).
+    se_means, se_variances : ndarray (n_times, n_states)
         Standard errors: sqrt(s^2 / n) and sqrt((m4 - (n-3)/(n-1) s^4) / n)
         (:attr:`RunningMoments.se_variance`).
     seed : int
@@ -314,10 +318,10 @@ class EnsembleStatistics:
     times: np.ndarray
     labels: tuple[str, ...]
     n_samples: int
-    mean: np.ndarray
-    variance: np.ndarray
-    se_mean: np.ndarray
-    se_variance: np.ndarray
+    means: np.ndarray
+    variances: np.ndarray
+    se_means: np.ndarray
+    se_variances: np.ndarray
     seed: int
     block_size: int
     dt: float
@@ -331,22 +335,23 @@ class EnsembleStatistics:
     def from_moments(cls, moments: RunningMoments, times, labels, **info) -> "EnsembleStatistics":
         """Wrap finished :class:`RunningMoments`; ``info`` fills the remaining fields."""
         return cls(times=np.asarray(times, dtype=float), labels=tuple(labels),
-                   n_samples=moments.count, mean=moments.mean, variance=moments.variance,
-                   se_mean=moments.se_mean, se_variance=moments.se_variance, **info)
+                   n_samples=moments.count, means=moments.mean, variances=moments.variance,
+                   se_means=moments.se_mean, se_variances=moments.se_variance, **info)
 
-    def index(self, label: str) -> int:
-        """Column index of state ``label``; ``KeyError`` naming the known labels if absent."""
-        try:
-            return self.labels.index(label)
-        except ValueError:
-            raise KeyError(f"unknown state {label!r}; known: {', '.join(self.labels)}") from None
+    def se_mean(self, label: str) -> np.ndarray:
+        """Standard error of :meth:`mean` of ``label``, shape (n_times,)."""
+        return self.se_means[:, self.index(label)]
+
+    def se_variance(self, label: str) -> np.ndarray:
+        """Standard error of :meth:`variance` of ``label``, shape (n_times,)."""
+        return self.se_variances[:, self.index(label)]
 
     def to_columns(self) -> dict[str, np.ndarray]:
         """CSV columns: ``t``, then ``mean_<s>``, ``var_<s>``, ``se_mean_<s>``, ``se_var_<s>``
         for every state s (in that order, each group over all states)."""
         cols = {"t": self.times}
-        for prefix, arr in (("mean", self.mean), ("var", self.variance),
-                            ("se_mean", self.se_mean), ("se_var", self.se_variance)):
+        for prefix, arr in (("mean", self.means), ("var", self.variances),
+                            ("se_mean", self.se_means), ("se_var", self.se_variances)):
             for j, label in enumerate(self.labels):
                 cols[f"{prefix}_{label}"] = arr[:, j]
         return cols
