@@ -47,8 +47,8 @@ cures. The decision is taken at the end of each period of 4h, after every chain 
 stepped through it, so the order the chains are stepped in does not matter.
 
 Cost: 1 + 1/2 + 1/4 = 1.75 FMU steps per kept step h, plus the attempts that failed, and
-two FMU-state saves and two restores per 4h (on the standard system 1.4-1.55 times the
-wall time per FMU step of a fixed-step run; ``bench/error_control.py``). It pays where the
+two FMU-state saves and two restores per 4h (the wall time per FMU step against a
+fixed-step run is measured by ``bench/error_control.py``, BENCHMARKS.md). It pays where the
 fixed-step error is smooth in h and its size over the run is set by how errors accumulate
 (the standard system passing its resonance); the local controller pays where the needed
 step varies along the run (a fast transient). Both need deterministic FMUs.

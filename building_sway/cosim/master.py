@@ -36,20 +36,18 @@ as a direct product).
   results are recorded. A discard counts as a rejection. ``tol`` bounds the *local* error
   of each accepted step, as in ODE solvers; how local errors add up to the global error
   depends on the system: they are damped away in dissipative systems, and amplified near
-  a resonance (the standard system passing omega_1 = Omega0: its local coupling error is
-  the same all along the run, so the controller keeps one step and needs more FMU steps
-  than the fixed step of the same accuracy, although a schedule of fewer steps exists;
-  see ``bench/error_control.py`` and BENCHMARKS.md).
+  a resonance. So local control pays where the needed step varies along the run (a fast
+  transient), not on the standard system, whose local coupling error is the same all
+  along the run (``bench/error_control.py``, BENCHMARKS.md).
 * Global error control (``error_control = tol, error_estimate = "global"``;
   :mod:`building_sway.cosim.extrapolation`): the step-doubled trajectories h, 2h and 4h
   run side by side without being reset, switched through the FMU states; the recorded
   values are their Richardson extrapolation (order ``error_order + 1``), and the run is
   repeated from t_start with the step its error estimate predicts until the estimated
-  error over the whole run (at every point of the 4h chain) is within tolerance. On the
-  standard system it needs 0.10-0.39 of the FMU steps of the fixed step of the same
-  accuracy, and 0.24-0.45 of those of the fixed step that just meets the requested
-  tolerance (tol 1e-4 to 1e-7; at 1e-3 its first attempt, h = step / 2, over-delivers and
-  takes 1.43 times those: give a larger ``step`` for loose tolerances).
+  error over the whole run (at every point of the 4h chain) is within tolerance. It pays
+  where errors accumulate, as on the standard system passing its resonance; its first
+  attempt uses h = step / 2, so give a larger ``step`` for loose tolerances (measured in
+  BENCHMARKS.md, ``bench/error_control.py``).
 
 Both need deterministic FMUs: with narrow-band sway the BuildingSway FMU draws its noise
 per step, so steps of different sizes see different noise (global control notices that

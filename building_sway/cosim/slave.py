@@ -15,7 +15,7 @@ uses fmpy's status-returning ``fmi2*`` methods and converts.
 The master's inner loop calls the FMU's C functions directly (:attr:`Slave.do_step_fn`,
 :attr:`get_real_fn`, :attr:`set_real_fn`: the very ctypes function objects fmpy loaded,
 with fmpy's argument types) and checks the returned status itself, which saves fmpy's
-per-call Python wrapper (about 1 us per call).
+per-call Python wrapper.
 """
 
 from __future__ import annotations

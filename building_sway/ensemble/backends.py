@@ -33,8 +33,8 @@ __all__ = ["DEFAULT_CONNECT_TIMEOUT", "LOCAL_CLUSTER_CONFIG", "Backend", "InProc
 
 DEFAULT_CONNECT_TIMEOUT = 5.0  # s, to reach an existing Dask scheduler
 
-# Dask settings of the local clusters this module starts (measured in BENCHMARKS.md: an idle
-# 2-worker cluster then costs 0.03 instead of 0.09 cores, which the chunks get instead).
+# Dask settings of the local clusters this module starts: they cut what an idle cluster
+# costs in CPU, which the chunks get instead (measured in BENCHMARKS.md).
 # The statistical profiler (a 10 ms stack sampler in every worker) feeds only the dashboard,
 # which these clusters do not start; the other monitors keep running, less often.
 LOCAL_CLUSTER_CONFIG = {

@@ -200,10 +200,9 @@ def auto_chunk_plan(n_blocks: int, n_workers: int) -> list[tuple[int, int]]:
     ``MAX_BLOCKS_PER_CHUNK`` blocks; the count a multiple of the workers, so they finish
     together), fewer where a chunk would have fewer than ``MIN_BLOCKS_PER_CHUNK`` blocks,
     and sizes that differ by at most one block (:func:`balanced_ranges`). Chunks are as
-    large as that allows because every chunk costs a Dask client about 6 ms of CPU
-    (BENCHMARKS.md), which on a machine whose cores all compute is taken from the chunks;
-    a stored chunk is what an interrupted run loses at most (4096 samples of the paper's
-    case: about 0.5 s on one core)."""
+    large as that allows because every chunk costs a Dask client CPU time (measured in
+    BENCHMARKS.md), which on a machine whose cores all compute is taken from the chunks;
+    a stored chunk is what an interrupted run loses at most."""
     n_blocks, w = int(n_blocks), max(1, int(n_workers))
     k = w * max(CHUNKS_PER_WORKER, -(-n_blocks // (MAX_BLOCKS_PER_CHUNK * w)))
     k = max(1, min(k, n_blocks // MIN_BLOCKS_PER_CHUNK))

@@ -32,7 +32,7 @@ Exceedance of a clearance C (|v_mid| > C at some time of the run):
   Monte Carlo engine's own compiled block kernel called one path at a time with the
   block's generator: the same random numbers and
   scheme as :func:`building_sway.montecarlo.engine.run_montecarlo`
-  (:func:`building_sway.montecarlo.engine.simulate_paths`), about 1.4x slower per sample.
+  (:func:`building_sway.montecarlo.engine.simulate_paths`).
 
 Sweeps
 ------

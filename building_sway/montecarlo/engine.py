@@ -26,11 +26,9 @@ Scheme (one step [t_k, t_k + h])
 Accuracy: with a smooth input RK4 is of order 4; here v0'' contains X, a continuous but
 nowhere differentiable path, and the error of the statistics falls roughly like h.
 :func:`step_accuracy` measures it against a run with an 8x finer step on the same noise
-paths: for the paper's case (1000 samples, 0-60 s) the largest change of any mean or variance
-curve, relative to its peak, is 4.1e-4 at h = 1/28 s, 1.9e-4 at 1/42 s, 8e-5 at 1/56 s
-(2.8e-4 at the paper's 0.03 s). Early in the run, while the responses are still tiny, the
-error relative to their *early* peaks is larger: up to 5 % over t < 5 s at h = 1/28 s, 1 %
-at 1/56 s (mostly u_M', the car mode being poorly resolved at omega_M h = 2.27).
+paths (``bench/montecarlo_bench.py``; the figures for the paper's case are in
+BENCHMARKS.md). Early in the run, while the responses are still tiny, the error relative to
+their *early* peaks is larger, mostly in u_M' (the car mode resolved at omega_M h = 2.27).
 Stability: RK4 is stable for omega h < 2 sqrt(2) = 2.83 (imaginary axis); the stiffest mode
 is the car, omega_M = sqrt(EA/(M L)) = 63.4 rad/s at L0 = 7.5 m, so h < 0.0446 s; the
 default h = 1/28 s gives omega_M h = 2.27. Larger steps are rejected (the paper's 0.05 s and
@@ -192,7 +190,7 @@ def _simulate_block(drift, m, rng, n_paths, coef, phi, lq, n_sub, out_map, x0, z
 
 
 # The paper's case N = 1 gets a kernel with the state size as a compile-time constant (the
-# drift's mode loops unroll: 1.5x faster); any N uses the generic one. Both are cached on disk.
+# drift's mode loops unroll); any N uses the generic one. Both are cached on disk.
 @numba.njit(nogil=True, cache=True)
 def _kernel_n1(rng, n_paths, coef, phi, lq, n_sub, out_map, x0, z0, h, out_every, sums,
                status):
