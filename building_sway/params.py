@@ -75,8 +75,15 @@ def _validate_fields(obj) -> None:
                 lo_closed=meta["lo_closed"], hi_closed=meta["hi_closed"]))
 
 
+class _Group:
+    """Base of the parameter groups: every field checked against its metadata."""
+
+    def __post_init__(self):
+        _validate_fields(self)
+
+
 @dataclass(frozen=True)
-class BuildingParams:
+class BuildingParams(_Group):
     """The host building (Eqs. 2.5-2.6)."""
 
     building_height: float = _p(243.5, "m", "Z0", "height of the building, Eq. (2.6)", lo=0.0)
@@ -85,12 +92,8 @@ class BuildingParams:
                          "'paper' 3eta^2+2eta^3 (as printed), 'cantilever' (3eta^2-eta^3)/2",
                          choices=SWAY_SHAPES)
 
-    def __post_init__(self):
-        _validate_fields(self)
-
-
 @dataclass(frozen=True)
-class RopeCarParams:
+class RopeCarParams(_Group):
     """The rope and the car (Eqs. 2.8-2.9)."""
 
     rope_mass_per_length: float = _p(1.3, "kg/m", "m", "rope mass per unit length", lo=0.0)
@@ -104,12 +107,8 @@ class RopeCarParams:
                       lo_closed=True, hi_closed=True, integer=True)
     gravity: float = _p(9.81, "m/s2", "g", "acceleration of gravity", lo=0.0)
 
-    def __post_init__(self):
-        _validate_fields(self)
-
-
 @dataclass(frozen=True)
-class ProfileParams:
+class ProfileParams(_Group):
     """The travel profile of the car (MODEL.md §3): L(t) from L0 to L_end."""
 
     initial_length: float = _p(7.5, "m", "L0", "rope length at t = 0", lo=0.0)
@@ -125,7 +124,7 @@ class ProfileParams:
                            choices=PROFILE_KINDS)
 
     def __post_init__(self):
-        _validate_fields(self)
+        super().__post_init__()
         if self.final_length == self.initial_length:
             raise range_error("final_length", self.final_length, "m",
                               f"any length in (0, Z0) other than initial_length = "
@@ -142,7 +141,7 @@ class ProfileParams:
 
 
 @dataclass(frozen=True)
-class SwayParams:
+class SwayParams(_Group):
     """Building sway at the top of the rope: harmonic (Sec. 2) or narrow-band (Eqs. 3.1-3.3)."""
 
     sway_amplitude: float = _p(0.3, "m", "A0", "amplitude of the sway at the top of the rope",
@@ -155,9 +154,6 @@ class SwayParams:
     spectral_level: float = _p(0.01, "m2/s3", "S0",
                                "white-noise spectral level driving the first-order filter, "
                                "Eq. (3.1)", lo=0.0)
-
-    def __post_init__(self):
-        _validate_fields(self)
 
     @property
     def omega0(self) -> float:

@@ -21,6 +21,12 @@ from .common import (add_backend_options, add_params, backend_from_args, params_
 __all__ = ["add_commands"]
 
 
+def _mc_inputs(args):
+    """``(n_samples, seed, settings)`` of the parsed Monte Carlo options."""
+    return (parse_int("samples", args.samples, lo=1), parse_int("seed", args.seed, lo=0),
+            _settings(args))
+
+
 def _settings(args):
     from ..montecarlo.engine import DEFAULT_DT, MonteCarloSettings
 
@@ -50,9 +56,7 @@ def _cmd_montecarlo(args) -> int:
     from ..results import statistics_columns, write_csv
 
     params = params_from_args(args)
-    n_samples = parse_int("samples", args.samples, lo=1)
-    seed = parse_int("seed", args.seed, lo=0)
-    settings = _settings(args)
+    n_samples, seed, settings = _mc_inputs(args)
     per = (None if args.blocks_per_chunk is None
            else parse_int("blocks-per-chunk", args.blocks_per_chunk, lo=1))
     out = run_on_backend(args, lambda backend, results, resume: montecarlo_ensemble(
@@ -90,9 +94,7 @@ def _cmd_sweep(args) -> int:
         raise ParameterError("sweep needs at least one --param NAME=START:STOP:COUNT")
     axes = [parse_axis(text) for text in args.param]
     clearance = parse_real("clearance", args.clearance, "m", lo=0.0)
-    n_samples = parse_int("samples", args.samples, lo=1)
-    seed = parse_int("seed", args.seed, lo=0)
-    settings = _settings(args)
+    n_samples, seed, settings = _mc_inputs(args)
     per = (None if args.points_per_chunk is None
            else parse_int("points-per-chunk", args.points_per_chunk, lo=1))
     res = run_on_backend(args, lambda backend, results, resume: run_sweep(
@@ -126,9 +128,7 @@ def _cmd_report(args) -> int:
 
     params = params_from_args(args)
     clearance = parse_real("clearance", args.clearance, "m", lo=0.0)
-    n_samples = parse_int("samples", args.samples, lo=1)
-    seed = parse_int("seed", args.seed, lo=0)
-    settings = _settings(args)
+    n_samples, seed, settings = _mc_inputs(args)
     with backend_from_args(args) as backend:
         rep = compute(params, clearance=clearance, n_samples=n_samples, seed=seed,
                       settings=settings, backend=backend, progress=args.progress)

@@ -118,6 +118,11 @@ def _cmd_reproduce(args) -> int:
 
 
 # --- parser ---------------------------------------------------------------------------------
+def _add_output(p) -> None:
+    p.add_argument("--output", required=True, metavar="FILE.csv")
+    p.add_argument("--plot", metavar="FILE.png", help="also save a plot")
+
+
 def add_commands(sub) -> None:
     """Register this module's commands on ``sub`` (from ``add_subparsers``)."""
     p = sub.add_parser("deterministic", help="non-linear response to harmonic sway (CSV)")
@@ -125,15 +130,13 @@ def add_commands(sub) -> None:
     add_grid(p)
     p.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
     p.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default 1e-12)")
-    p.add_argument("--output", required=True, metavar="FILE.csv")
-    p.add_argument("--plot", metavar="FILE.png", help="also save a plot")
+    _add_output(p)
     p.set_defaults(func=_cmd_deterministic)
 
     p = sub.add_parser("frequencies", help="natural frequencies omega_1(t), omega_M(t) (Fig. 2)")
     add_params(p)
     add_grid(p)
-    p.add_argument("--output", required=True, metavar="FILE.csv")
-    p.add_argument("--plot", metavar="FILE.png", help="also save a plot")
+    _add_output(p)
     p.set_defaults(func=_cmd_frequencies)
 
     p = sub.add_parser("linearize", help="moment equations: means and variances under "
@@ -146,8 +149,7 @@ def add_commands(sub) -> None:
     p.add_argument("--route", choices=["auto", "closed_form", "cubature"], default="auto",
                    help="gaussian method: closed form (4.18) for N = 1, or exact Gaussian "
                    "cubature (any N)")
-    p.add_argument("--output", required=True, metavar="FILE.csv")
-    p.add_argument("--plot", metavar="FILE.png", help="also save a plot")
+    _add_output(p)
     p.set_defaults(func=_cmd_linearize)
 
     p = sub.add_parser("stability", help="frozen-time linear stability check of the EL system "
