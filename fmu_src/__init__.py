@@ -7,10 +7,10 @@ keep every piece of state in the FMU-state hooks.
 
 Files
 -----
-cable_car_fmu.py, building_sway_fmu.py
-    The scripts pythonfmu builds (entry points of the CableCar and BuildingSway FMUs).
 cable_car_slave.py, building_sway_slave.py
-    The slaves.
+    The slaves of the CableCar and BuildingSway FMUs, each listed in the FMU catalogue
+    (``building_sway/fmu/catalogue.py``); the scripts pythonfmu builds are generated from
+    it by the build (``building_sway/fmu/bundle.py``).
 slave_base.py
     Behaviour common to both: lifecycle checks, error reporting, FMU state,
     completion of the model description.

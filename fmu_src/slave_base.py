@@ -49,8 +49,9 @@ from building_sway.params import field_info
 __all__ = ["FMUCallError", "Var", "SlaveBase", "parameter_vars", "STATE_FORMAT", "ENTRY_NAMESPACES"]
 
 #: References to the namespaces of the FMU entry scripts, one per execution of their text:
-#: pythonfmu 0.7.0 drops one reference to that namespace on every fmi2Instantiate (see
-#: fmu_src/cable_car_fmu.py); these keep it alive. Grows by one pointer per instantiation.
+#: pythonfmu 0.7.0 drops one reference to that namespace on every fmi2Instantiate (see the
+#: entry-script template, building_sway/fmu/bundle.py); these keep it alive. Grows by one
+#: pointer per instantiation.
 ENTRY_NAMESPACES: list = []
 
 #: Tag of the FMU-state layout (bump when it changes; older states are then refused).

@@ -9,8 +9,9 @@ from xml.etree.ElementTree import fromstring
 import pytest
 from fmpy.validation import validate_fmu
 
-from building_sway.errors import ParameterError
-from building_sway.fmu import build_fmus
+from building_sway.errors import FMUError, ParameterError
+from building_sway.fmu import CATALOGUE, FMU_NAMES, FMUEntry, build_fmus
+from building_sway.fmu.bundle import SLAVE_MODULES, _check_slave, entry_script
 from building_sway.params import field_info
 from test_fmu_helpers import FMU, Instance, fmus  # noqa: F401  (session fixture)
 
@@ -163,6 +164,40 @@ def test_bundle_has_unique_module_names_and_the_shim(fmus):
         with zipfile.ZipFile(fmus["CableCar"].path) as z:
             text = z.read(n).decode()
         assert "from building_sway" not in text and "import building_sway" not in text
+
+
+def test_catalogue_drives_the_build(fmus):
+    """Every catalogue entry is built, from an entry script generated for it (the one
+    template) that imports the entry's slave from the build's package."""
+    assert list(fmus) == list(FMU_NAMES) == [e.name for e in CATALOGUE]
+    assert len({e.name for e in CATALOGUE}) == len({e.slave_module for e in CATALOGUE}) \
+        == len(CATALOGUE)
+    assert SLAVE_MODULES == ("slave_base",) + tuple(e.slave_module for e in CATALOGUE)
+    for e in CATALOGUE:
+        with zipfile.ZipFile(fmus[e.name].path) as z:
+            module = z.read("resources/slavemodule.txt").decode().strip()
+            script = z.read(f"resources/{module}.py").decode()
+        tag = module.rsplit("_", 1)[1]
+        assert module == f"{e.script_stem}_{tag}"
+        assert script == entry_script(e, f"bsfmu_{tag}")
+        assert f"{e.slave_class} = importlib.import_module(PACKAGE + \".{e.slave_module}\")" \
+            in script
+        assert _md(fmus[e.name]).get("modelName") == e.name
+
+
+def test_catalogue_entries_are_checked():
+    with pytest.raises(ValueError, match="_slave"):
+        FMUEntry("Lag", "lag_model", "a first-order lag")
+    with pytest.raises(ValueError, match="identifier"):
+        FMUEntry("Lag FMU", "lag_slave", "a first-order lag")
+    with pytest.raises(ValueError, match="one line"):
+        FMUEntry("Lag", "lag_slave", 'a "lag"')
+    lag = FMUEntry("Lag", "lag_slave", "a first-order lag")
+    assert lag.slave_class == "Lag" and lag.script_stem == "lag_fmu"
+    compile(entry_script(lag, "bsfmu_0123"), "lag_fmu_0123.py", "exec")
+    _check_slave(lag, "class Lag(SlaveBase):\n    pass\n")
+    with pytest.raises(FMUError, match="defines no class Lag"):
+        _check_slave(lag, "class Other(SlaveBase):\n    pass\n")
 
 
 def test_n_modes_build_option(fmus, tmp_path):

@@ -1,9 +1,10 @@
-"""Building the CableCar and BuildingSway FMUs (FMI 2.0 co-simulation, Linux x86-64).
+"""Building the FMUs of the catalogue (FMI 2.0 co-simulation, Linux x86-64).
 
-Steps of :func:`build_fmus`:
+Steps of :func:`build_fmus`, for every entry of :data:`building_sway.fmu.catalogue.CATALOGUE`
+(today CableCar and BuildingSway):
 
 1. bundle the slaves of ``fmu_src/`` with the model core under a build-unique package name
-   (:mod:`building_sway.fmu.bundle`);
+   and write the entry scripts (:mod:`building_sway.fmu.bundle`);
 2. run pythonfmu 0.7.0's ``FmuBuilder`` on each entry script, in a separate Python process
    (pythonfmu imports the script and leaves it, and its folder, in ``sys.modules`` and
    ``sys.path`` of the building process, where a later load of the FMU would pick up the
@@ -37,11 +38,9 @@ from ..errors import FMUError
 from ..params import RopeCarParams
 from . import native
 from .bundle import write_bundle
+from .catalogue import FMU_NAMES
 
-__all__ = ["build_fmus", "FMU_NAMES"]
-
-#: Names (model identifiers) of the FMUs :func:`build_fmus` builds.
-FMU_NAMES = ("CableCar", "BuildingSway")
+__all__ = ["build_fmus"]
 
 _PLATFORM = "linux64"
 
@@ -99,13 +98,13 @@ def _finish(raw: Path, out: Path, name: str, shim: Path, info: dict, description
 
 
 def build_fmus(out_dir: str | os.PathLike, *, n_modes: int = 1) -> dict[str, Path]:
-    """Build the CableCar and BuildingSway FMUs into ``out_dir``.
+    """Build the FMUs of the catalogue (``CableCar``, ``BuildingSway``) into ``out_dir``.
 
     Parameters
     ----------
     out_dir : path
-        Folder for ``CableCar.fmu`` and ``BuildingSway.fmu`` (created if missing; existing
-        files of those names are replaced).
+        Folder for ``<name>.fmu`` of every FMU of :data:`~building_sway.fmu.catalogue.FMU_NAMES`
+        (created if missing; existing files of those names are replaced).
     n_modes : int
         Number N of rope modes of the CableCar FMU (its outputs q1..qN, q1_dot..qN_dot);
         the FMU's ``n_modes`` parameter is fixed to it.
@@ -113,7 +112,8 @@ def build_fmus(out_dir: str | os.PathLike, *, n_modes: int = 1) -> dict[str, Pat
     Returns
     -------
     dict
-        FMU name (``"CableCar"``, ``"BuildingSway"``) -> path of the ``.fmu`` file.
+        FMU name (``"CableCar"``, ``"BuildingSway"``) -> path of the ``.fmu`` file, in
+        catalogue order.
 
     Raises
     ------
