@@ -27,8 +27,8 @@ time the outputs use the input v0 set during initialization (InitialUnknowns lis
 
 The travel profile's time is the FMU's time (the profile starts at t = 0).
 
-Compiled sub-steps: the RK4 loop of a step (sub-step times, the profile polynomial of the
-segment, ``model.coefficients_into``, the input polynomial, ``model.mechanical_drift_into``)
+Compiled sub-steps: the RK4 loop of a step (sub-step times, the segment's kinematics
+``profile.kinematics``, ``model.coefficients_into``, the input polynomial, ``model.mechanical_drift_into``)
 runs as one numba function, :func:`_rk4_piece`, and the first rope frequency output as
 :func:`_first_rope_frequency` (``model.rope_frequencies`` for one time): a 0.01 s step costs
 about 30 us instead of 250 us with the earlier vectorised numpy loop, with bit-identical
@@ -52,7 +52,7 @@ from pythonfmu import DefaultExperiment
 from building_sway import jit, model
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters, field_info
-from building_sway.profile import TravelProfile
+from building_sway.profile import TravelProfile, kinematics
 
 from .build_config import N_MODES
 from .slave_base import SlaveBase, Var, parameter_vars
@@ -86,10 +86,8 @@ def _rk4_piece(x, consts, n, seg_start, seg_length, seg_speed, seg_accel, a, b, 
     forcing = np.empty((m, 3))
     for j in range(m):
         t = j * step + a if j < m - 1 else b
-        tau = t - seg_start  # TravelProfile.evaluate_segment
-        length = seg_length + seg_speed * tau + 0.5 * seg_accel * tau * tau
-        model.coefficients_into(consts, n, length, seg_speed + seg_accel * tau, seg_accel,
-                                coef[j])
+        length, speed, accel = kinematics(t, seg_start, seg_length, seg_speed, seg_accel)
+        model.coefficients_into(consts, n, length, speed, accel, coef[j])
         s = t - t0
         forcing[j, 0] = u0 + s * (u1 + s * (u2 / 2.0 + s * u3 / 6.0))
         forcing[j, 1] = u1 + s * (u2 + s * u3 / 2.0)
