@@ -26,7 +26,6 @@ replays the same noise.
 from __future__ import annotations
 
 import numpy as np
-from pythonfmu import DefaultExperiment
 
 from building_sway import model, sway
 from building_sway.errors import ParameterError
@@ -51,7 +50,6 @@ class BuildingSway(SlaveBase):
     description = ("Lateral sway v0(t) of a tall building at the top of a lift rope: harmonic, "
                    "or narrow-band random from the filter of Eq. (3.1) sampled exactly "
                    "(building_sway).")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
 
     @classmethod
     def variables(cls) -> tuple[Var, ...]:

@@ -47,7 +47,6 @@ import math
 import os
 
 import numpy as np
-from pythonfmu import DefaultExperiment
 
 from building_sway import jit, model
 from building_sway.errors import ParameterError
@@ -188,7 +187,6 @@ class CableCar(SlaveBase):
     description = ("Lift rope of time-varying length with its car in a swaying building: the "
                    "non-linear N-mode model of Weber, Iwankiewicz & Kaczmarczyk (2019), "
                    "Eq. (2.8), driven by the sway v0(t) at the top of the rope (building_sway).")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
 
     @classmethod
     def variables(cls) -> tuple[Var, ...]:

@@ -41,7 +41,8 @@ from dataclasses import dataclass
 from typing import Any, Callable
 from xml.etree.ElementTree import Element
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability,
+                       Integer, Real, String)
 from pythonfmu.enums import Fmi2Status
 
 from building_sway.params import field_info
@@ -179,6 +180,10 @@ class SlaveBase(Fmi2Slave):
     ``"stepping"``, ``"terminated"``; ``_error`` holds the reason of a failure that stops
     the instance (empty otherwise).
     """
+
+    #: The default experiment of every FMU of the project, the paper's run: 0-60 s, step
+    #: 0.01 s (pythonfmu reads it from the class).
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

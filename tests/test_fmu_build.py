@@ -46,6 +46,12 @@ def test_capabilities_are_the_true_ones(fmus, name):
     assert cs.get("maxOutputDerivativeOrder", "0") == "0"
 
 
+@pytest.mark.parametrize("name", ["CableCar", "BuildingSway"])
+def test_default_experiment_is_the_papers_run(fmus, name):
+    assert _md(fmus[name]).find("DefaultExperiment").attrib == \
+        {"startTime": "0.0", "stopTime": "60.0", "stepSize": "0.01"}
+
+
 def test_cable_car_parameters_are_the_dataclass_fields(fmus):
     variables = _variables(_md(fmus["CableCar"]))
     info = field_info()
