@@ -30,14 +30,15 @@ The travel profile's time is the FMU's time (the profile starts at t = 0).
 Compiled sub-steps: the RK4 loop of a step (sub-step times, the segment's kinematics
 ``profile.kinematics``, ``model.coefficients_into``, the input polynomial, ``model.mechanical_drift_into``)
 runs as one numba function, :func:`_rk4_piece`, and the first rope frequency output as
-:func:`_first_rope_frequency` (``model.rope_frequencies`` for one time): a 0.01 s step costs
-about 30 us instead of 250 us with the earlier vectorised numpy loop, with bit-identical
-results on the standard run.
+:func:`_first_rope_frequency` (``model.rope_frequencies`` for one time), because a step of
+many small array operations is dominated by the cost of calling them from Python (figures:
+BENCHMARKS.md, "Co-simulation", "CableCar sub-steps").
 They are compiled in memory, once per process and FMU build, when the first instance leaves
-initialization (about 2 s, importing numba included), and never cached on disk: the FMU's extracted folder is temporary and may
-be read-only, so numba's cache there would never be reused, and its user-wide fallback would
-collect an entry for every extraction. Without numba, when compiling fails, or with the
-environment variable ``BUILDING_SWAY_FMU_JIT=0``, the same functions run uncompiled.
+initialization (that call pays for the compilation and for importing numba), and never
+cached on disk: the FMU's extracted folder is temporary and may be read-only, so numba's
+cache there would never be reused, and its user-wide fallback would collect an entry for
+every extraction. Without numba, when compiling fails, or with the environment variable
+``BUILDING_SWAY_FMU_JIT=0``, the same functions run uncompiled.
 """
 
 from __future__ import annotations
