@@ -38,7 +38,9 @@ initialization (that call pays for the compilation and for importing numba), and
 cached on disk: the FMU's extracted folder is temporary and may be read-only, so numba's
 cache there would never be reused, and its user-wide fallback would collect an entry for
 every extraction. Without numba, when compiling fails, or with the environment variable
-``BUILDING_SWAY_FMU_JIT=0``, the same functions run uncompiled.
+``BUILDING_SWAY_FMU_JIT=0``, the same functions run uncompiled. Every instance says which
+(and why) in a message of status OK when it leaves initialization, which a host sees with
+debug logging on.
 """
 
 from __future__ import annotations
@@ -126,14 +128,17 @@ def _first_rope_frequency(consts, n, L, V, a):
     return np.sqrt(coef[model.coefficient_offsets(n)[1]])  # K_11, first of the block S
 
 
-_KERNELS: list = []  # [(compiled _rk4_piece, compiled _first_rope_frequency) or None]
+#: [(kernels, note)]: (compiled _rk4_piece, compiled _first_rope_frequency) or None, and
+#: what was done (for the instances' log), once per process and FMU build.
+_KERNELS: list = []
 
 
 def _compiled_kernels():
-    """:func:`_rk4_piece` and :func:`_first_rope_frequency` compiled with numba (once per
-    process), or None (no numba, compiling failed, or ``BUILDING_SWAY_FMU_JIT=0``)."""
+    """``(kernels, note)``: :func:`_rk4_piece` and :func:`_first_rope_frequency` compiled with
+    numba (once per process), or None (no numba, compiling failed, or
+    ``BUILDING_SWAY_FMU_JIT=0``), and a note saying which and why."""
     if not _KERNELS:
-        kernels = None
+        kernels, note = None, "uncompiled (BUILDING_SWAY_FMU_JIT=0)"
         if os.environ.get("BUILDING_SWAY_FMU_JIT", "1").strip() != "0":
             try:
                 numba = jit.require_numba()  # registers the model's kernels with numba
@@ -142,9 +147,14 @@ def _compiled_kernels():
                                + ", ".join(["float64"] * 12) + ")", cache=False)(_rk4_piece),
                     numba.njit("float64(float64[::1], int64, float64, float64, float64)",
                                cache=False)(_first_rope_frequency))
-            except Exception:  # noqa: BLE001 - the numpy code is the fallback
+                note = f"compiled with numba {numba.__version__}"
+            except Exception as exc:  # noqa: BLE001 - the numpy code is the fallback
                 kernels = None
-        _KERNELS.append(kernels)
+                why = (str(exc).strip().splitlines() or [""])[0]
+                note = (f"uncompiled (numba cannot be imported: {why})"
+                        if isinstance(exc, ImportError) else
+                        f"uncompiled (compiling failed: {type(exc).__name__}: {why})")
+        _KERNELS.append((kernels, note))
     return _KERNELS[0]
 
 
@@ -223,7 +233,8 @@ class CableCar(SlaveBase):
         self._consts = model.physical_constants(params)
         self._n = params.rope.n_modes
         self._h_max = float(h_max)
-        self._kernel, self._omega1 = _compiled_kernels() or (None, None)
+        kernels, self._kernel_note = _compiled_kernels()
+        self._kernel, self._omega1 = kernels or (None, None)
         segments = self._profile.segments
         self._breakpoints = self._profile.breakpoints
         self._segment_starts = [float(sg.t_start) for sg in segments]
@@ -235,6 +246,7 @@ class CableCar(SlaveBase):
 
     def _initialize(self) -> None:
         self._configure()
+        self._log_info(f"RK4 sub-steps and omega1_hz {self._kernel_note}")
         self._x = [0.0] * model.mechanical_size(self._n)  # rope and car at rest (MODEL.md)
         self._set_outputs(self._time, np.asarray(self._x), float(self._values["v0"]))
 

@@ -253,6 +253,10 @@ class SlaveBase(Fmi2Slave):
     def _log_error(self, message: str) -> None:
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
 
+    def _log_info(self, message: str) -> None:
+        """Log ``message`` with status OK (passed to the host with debug logging on)."""
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.ok)
+
     def _fail(self, reason: str, details: str = "") -> None:
         """Enter the error state (kept until fmi2Reset) and log the reason."""
         self._error = reason

@@ -1,9 +1,15 @@
-"""Running the FMUs with fmpy: alone, several instances, FMU state, memory, bad input."""
+"""Running the FMUs with fmpy: alone, several instances, FMU state, memory, bad input,
+compiled sub-steps."""
 
 from __future__ import annotations
 
 import gc
+import json
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -285,3 +291,72 @@ def test_wrong_guid_is_refused(fmus):
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate()
     slave.freeLibrary()
+
+
+# --- compiled sub-steps ----------------------------------------------------------------------
+
+_ROOT = Path(__file__).resolve().parents[1]
+
+# Run in a fresh interpreter (the kernels are compiled, or not, once per process and build):
+# argv = [tests folder, CableCar.fmu, extraction folder, steps].
+_CAR_RUN = """
+import json, sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+from test_fmu_helpers import FMU, Instance
+from test_fmu_run import _drive_car
+inst = Instance(FMU.load("CableCar", Path(sys.argv[2]), Path(sys.argv[3])), "car",
+                logging_on=True)
+inst.initialize(v0=0.1)
+rows = _drive_car(inst, int(sys.argv[4]), 0.01)
+print(json.dumps({"messages": [m for _, m in inst.messages], "rows": rows.tolist(),
+                  "numba_imported": "numba" in sys.modules}))
+inst.free()
+"""
+
+
+def _subprocess_env(**extra) -> dict[str, str]:
+    """This environment, the repository first on PYTHONPATH, with ``extra`` set."""
+    path = os.pathsep.join(filter(None, [str(_ROOT), os.environ.get("PYTHONPATH")]))
+    return dict(os.environ, PYTHONPATH=path, **extra)
+
+
+def test_cable_car_substeps_run_compiled_inside_the_fmu(fmus, tmp_path):
+    """With numba installed, an instance's RK4 sub-steps run compiled: the instance reports
+    what it uses (a message of status OK on leaving initialization, seen with debug logging
+    on); with BUILDING_SWAY_FMU_JIT=0 it reports "uncompiled", gives the same results to
+    round-off, and the process never imports numba."""
+    pytest.importorskip("numba")
+    inst = Instance(fmus["CableCar"], "jit", logging_on=True)
+    inst.initialize(v0=0.1)
+    notes = [text for _, text in inst.messages if "RK4 sub-steps" in text]
+    assert len(notes) == 1 and notes[0].startswith(
+        "jit: RK4 sub-steps and omega1_hz compiled with numba "), inst.messages
+    compiled = _drive_car(inst, 100, 0.01)
+    inst.free()
+    quiet = Instance(fmus["CableCar"], "quiet")  # debug logging off: nothing of status OK
+    quiet.initialize(v0=0.1)
+    assert quiet.messages == []
+    quiet.free()
+
+    proc = subprocess.run([sys.executable, "-c", _CAR_RUN, str(_ROOT / "tests"),
+                           str(fmus["CableCar"].path), str(tmp_path), "100"],
+                          capture_output=True, text=True, cwd=str(tmp_path),
+                          env=_subprocess_env(BUILDING_SWAY_FMU_JIT="0"))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert [m for m in out["messages"] if "RK4 sub-steps" in m] == \
+        ["car: RK4 sub-steps and omega1_hz uncompiled (BUILDING_SWAY_FMU_JIT=0)"]
+    np.testing.assert_allclose(np.array(out["rows"]), compiled, rtol=1e-12, atol=1e-15)
+    assert out["numba_imported"] is False
+
+
+def test_model_core_and_slaves_import_without_numba():
+    """An FMU host pays for numba only when an instance compiles (jit.require_numba)."""
+    code = ("import sys; import building_sway.model, fmu_src.cable_car_slave, "
+            "fmu_src.building_sway_slave; print(sorted(m for m in sys.modules "
+            "if m.split('.')[0] == 'numba'))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=_subprocess_env(), cwd=str(_ROOT))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
