@@ -27,17 +27,20 @@ time the outputs use the input v0 set during initialization (InitialUnknowns lis
 
 The travel profile's time is the FMU's time (the profile starts at t = 0).
 
-Compiled sub-steps: the RK4 loop of a step (sub-step times, the profile polynomial of the
-segment, ``model.coefficients_into``, the input polynomial, ``model.mechanical_drift_into``)
+Compiled sub-steps: the RK4 loop of a step (sub-step times, the segment's kinematics
+``profile.kinematics``, ``model.coefficients_into``, the input polynomial, ``model.mechanical_drift_into``)
 runs as one numba function, :func:`_rk4_piece`, and the first rope frequency output as
-:func:`_first_rope_frequency` (``model.rope_frequencies`` for one time): a 0.01 s step costs
-about 30 us instead of 250 us with the earlier vectorised numpy loop, with bit-identical
-results on the standard run.
+:func:`_first_rope_frequency` (``model.rope_frequencies`` for one time), because a step of
+many small array operations is dominated by the cost of calling them from Python (figures:
+BENCHMARKS.md, "Co-simulation", "CableCar sub-steps").
 They are compiled in memory, once per process and FMU build, when the first instance leaves
-initialization (about 2 s, importing numba included), and never cached on disk: the FMU's extracted folder is temporary and may
-be read-only, so numba's cache there would never be reused, and its user-wide fallback would
-collect an entry for every extraction. Without numba, when compiling fails, or with the
-environment variable ``BUILDING_SWAY_FMU_JIT=0``, the same functions run uncompiled.
+initialization (that call pays for the compilation and for importing numba), and never
+cached on disk: the FMU's extracted folder is temporary and may be read-only, so numba's
+cache there would never be reused, and its user-wide fallback would collect an entry for
+every extraction. Without numba, when compiling fails, or with the environment variable
+``BUILDING_SWAY_FMU_JIT=0``, the same functions run uncompiled. Every instance says which
+(and why) in a message of status OK when it leaves initialization, which a host sees with
+debug logging on.
 """
 
 from __future__ import annotations
@@ -47,12 +50,11 @@ import math
 import os
 
 import numpy as np
-from pythonfmu import DefaultExperiment
 
 from building_sway import jit, model
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters, field_info
-from building_sway.profile import TravelProfile
+from building_sway.profile import TravelProfile, kinematics
 
 from .build_config import N_MODES
 from .slave_base import SlaveBase, Var, parameter_vars
@@ -86,10 +88,8 @@ def _rk4_piece(x, consts, n, seg_start, seg_length, seg_speed, seg_accel, a, b, 
     forcing = np.empty((m, 3))
     for j in range(m):
         t = j * step + a if j < m - 1 else b
-        tau = t - seg_start  # TravelProfile.evaluate_segment
-        length = seg_length + seg_speed * tau + 0.5 * seg_accel * tau * tau
-        model.coefficients_into(consts, n, length, seg_speed + seg_accel * tau, seg_accel,
-                                coef[j])
+        length, speed, accel = kinematics(t, seg_start, seg_length, seg_speed, seg_accel)
+        model.coefficients_into(consts, n, length, speed, accel, coef[j])
         s = t - t0
         forcing[j, 0] = u0 + s * (u1 + s * (u2 / 2.0 + s * u3 / 6.0))
         forcing[j, 1] = u1 + s * (u2 + s * u3 / 2.0)
@@ -128,14 +128,17 @@ def _first_rope_frequency(consts, n, L, V, a):
     return np.sqrt(coef[model.coefficient_offsets(n)[1]])  # K_11, first of the block S
 
 
-_KERNELS: list = []  # [(compiled _rk4_piece, compiled _first_rope_frequency) or None]
+#: [(kernels, note)]: (compiled _rk4_piece, compiled _first_rope_frequency) or None, and
+#: what was done (for the instances' log), once per process and FMU build.
+_KERNELS: list = []
 
 
 def _compiled_kernels():
-    """:func:`_rk4_piece` and :func:`_first_rope_frequency` compiled with numba (once per
-    process), or None (no numba, compiling failed, or ``BUILDING_SWAY_FMU_JIT=0``)."""
+    """``(kernels, note)``: :func:`_rk4_piece` and :func:`_first_rope_frequency` compiled with
+    numba (once per process), or None (no numba, compiling failed, or
+    ``BUILDING_SWAY_FMU_JIT=0``), and a note saying which and why."""
     if not _KERNELS:
-        kernels = None
+        kernels, note = None, "uncompiled (BUILDING_SWAY_FMU_JIT=0)"
         if os.environ.get("BUILDING_SWAY_FMU_JIT", "1").strip() != "0":
             try:
                 numba = jit.require_numba()  # registers the model's kernels with numba
@@ -144,9 +147,14 @@ def _compiled_kernels():
                                + ", ".join(["float64"] * 12) + ")", cache=False)(_rk4_piece),
                     numba.njit("float64(float64[::1], int64, float64, float64, float64)",
                                cache=False)(_first_rope_frequency))
-            except Exception:  # noqa: BLE001 - the numpy code is the fallback
+                note = f"compiled with numba {numba.__version__}"
+            except Exception as exc:  # noqa: BLE001 - the numpy code is the fallback
                 kernels = None
-        _KERNELS.append(kernels)
+                why = (str(exc).strip().splitlines() or [""])[0]
+                note = (f"uncompiled (numba cannot be imported: {why})"
+                        if isinstance(exc, ImportError) else
+                        f"uncompiled (compiling failed: {type(exc).__name__}: {why})")
+        _KERNELS.append((kernels, note))
     return _KERNELS[0]
 
 
@@ -190,7 +198,6 @@ class CableCar(SlaveBase):
     description = ("Lift rope of time-varying length with its car in a swaying building: the "
                    "non-linear N-mode model of Weber, Iwankiewicz & Kaczmarczyk (2019), "
                    "Eq. (2.8), driven by the sway v0(t) at the top of the rope (building_sway).")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
 
     @classmethod
     def variables(cls) -> tuple[Var, ...]:
@@ -226,7 +233,8 @@ class CableCar(SlaveBase):
         self._consts = model.physical_constants(params)
         self._n = params.rope.n_modes
         self._h_max = float(h_max)
-        self._kernel, self._omega1 = _compiled_kernels() or (None, None)
+        kernels, self._kernel_note = _compiled_kernels()
+        self._kernel, self._omega1 = kernels or (None, None)
         segments = self._profile.segments
         self._breakpoints = self._profile.breakpoints
         self._segment_starts = [float(sg.t_start) for sg in segments]
@@ -238,6 +246,7 @@ class CableCar(SlaveBase):
 
     def _initialize(self) -> None:
         self._configure()
+        self._log_info(f"RK4 sub-steps and omega1_hz {self._kernel_note}")
         self._x = [0.0] * model.mechanical_size(self._n)  # rope and car at rest (MODEL.md)
         self._set_outputs(self._time, np.asarray(self._x), float(self._values["v0"]))
 

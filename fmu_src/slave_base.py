@@ -41,7 +41,8 @@ from dataclasses import dataclass
 from typing import Any, Callable
 from xml.etree.ElementTree import Element
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability,
+                       Integer, Real, String)
 from pythonfmu.enums import Fmi2Status
 
 from building_sway.params import field_info
@@ -49,8 +50,9 @@ from building_sway.params import field_info
 __all__ = ["FMUCallError", "Var", "SlaveBase", "parameter_vars", "STATE_FORMAT", "ENTRY_NAMESPACES"]
 
 #: References to the namespaces of the FMU entry scripts, one per execution of their text:
-#: pythonfmu 0.7.0 drops one reference to that namespace on every fmi2Instantiate (see
-#: fmu_src/cable_car_fmu.py); these keep it alive. Grows by one pointer per instantiation.
+#: pythonfmu 0.7.0 drops one reference to that namespace on every fmi2Instantiate (see the
+#: entry-script template, building_sway/fmu/bundle.py); these keep it alive. Grows by one
+#: pointer per instantiation.
 ENTRY_NAMESPACES: list = []
 
 #: Tag of the FMU-state layout (bump when it changes; older states are then refused).
@@ -179,6 +181,10 @@ class SlaveBase(Fmi2Slave):
     the instance (empty otherwise).
     """
 
+    #: The default experiment of every FMU of the project, the paper's run: 0-60 s, step
+    #: 0.01 s (pythonfmu reads it from the class).
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._vars: dict[str, Var] = {v.name: v for v in self.variables()}
@@ -246,6 +252,10 @@ class SlaveBase(Fmi2Slave):
     # --- logging and failure ---------------------------------------------------------------
     def _log_error(self, message: str) -> None:
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+
+    def _log_info(self, message: str) -> None:
+        """Log ``message`` with status OK (passed to the host with debug logging on)."""
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.ok)
 
     def _fail(self, reason: str, details: str = "") -> None:
         """Enter the error state (kept until fmi2Reset) and log the reason."""
