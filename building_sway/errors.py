@@ -7,14 +7,14 @@ Bad input raises at once (a :class:`ParameterError` or :class:`SystemFileError`,
 every :class:`BuildingSwayError` into a one-line message and the exit code of its class
 (:attr:`BuildingSwayError.exit_code`: 2 for bad input, 1 for a failed run).
 
-The last three classes are control flow inside one module's loop and never reach a user.
+The last four classes are control flow inside one module's loop and never reach a user.
 """
 
 from __future__ import annotations
 
 __all__ = ["BuildingSwayError", "ParameterError", "SystemFileError", "ResultStoreError",
            "IntegrationError", "CommandError", "FMUError", "FMIStatusError", "RunStopped",
-           "AttemptFailed", "TooManyEvaluations"]
+           "AttemptFailed", "TooManyEvaluations", "SimulationTerminated"]
 
 
 class BuildingSwayError(Exception):
@@ -87,6 +87,11 @@ class RunStopped(BuildingSwayError, RuntimeError):
 
 class AttemptFailed(BuildingSwayError, RuntimeError):
     """Ends one attempt of global error control early (a discard, a diverging chain)."""
+
+
+class SimulationTerminated(BuildingSwayError, RuntimeError):
+    """An FMU asked to end the simulation: ``SimulationTerminated(component, time)``; the
+    master ends the run there, successfully."""
 
 
 class TooManyEvaluations(BuildingSwayError, RuntimeError):

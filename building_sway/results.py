@@ -103,15 +103,43 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 
 
 def format_csv(columns: Mapping[str, Sequence[float]]) -> str:
-    """CSV text: one header row of column names, then rows at full double precision."""
+    """CSV text: one header row of column names, then rows at full double precision.
+
+    Columns of other dtypes keep their values: integers as integers, booleans as 1 / 0,
+    strings quoted where CSV needs it, bytes as hexadecimal text.
+    """
     names = list(columns)
     if not names:
         raise ValueError("no columns to write")
-    data = np.column_stack([np.asarray(columns[n], dtype=float).reshape(-1) for n in names])
+    arrays = [np.asarray(columns[n]).reshape(-1) for n in names]
     buf = io.StringIO()
-    buf.write(",".join(names) + "\n")
-    np.savetxt(buf, data, delimiter=",", fmt="%.17g")
+    if all(a.dtype.kind == "f" and a.dtype.itemsize == 8 or a.dtype.kind in "iu"
+           and a.dtype.itemsize <= 4 for a in arrays):
+        data = np.column_stack([a.astype(float) for a in arrays])
+        buf.write(",".join(names) + "\n")
+        np.savetxt(buf, data, delimiter=",", fmt="%.17g")
+        return buf.getvalue()
+    import csv
+
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(names)
+    cells = [[_cell(v) for v in a] for a in arrays]
+    writer.writerows(zip(*cells))
     return buf.getvalue()
+
+
+def _cell(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, np.float32):
+        return "%.9g" % float(v)  # enough digits to give the same float32 back
+    if isinstance(v, (float, np.floating)):
+        return "%.17g" % float(v)
+    if isinstance(v, (bytes, bytearray)):
+        return bytes(v).hex()
+    return "" if v is None else str(v)
 
 
 def write_csv(path: str | os.PathLike, columns: Mapping[str, Sequence[float]]) -> Path:

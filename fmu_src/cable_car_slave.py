@@ -210,8 +210,11 @@ class CableCar(SlaveBase):
         params += (Var("max_substep", "Real", "parameter", start=DEFAULT_MAX_SUBSTEP, unit="s",
                        description="largest RK4 sub-step inside a communication step "
                                    "(valid range (0, inf))"),)
-        inputs = tuple(Var(name, "Real", "input", start=0.0, unit=unit, description=text)
-                       for name, unit, text in _INPUTS)
+        # each input is the time derivative of the one before it (FMI "derivative"): a
+        # master knows them for the Taylor data of one signal, v0
+        inputs = tuple(Var(name, "Real", "input", start=0.0, unit=unit, description=text,
+                           derivative_of=_INPUTS[i - 1][0] if i else "")
+                       for i, (name, unit, text) in enumerate(_INPUTS))
         return params + inputs + _outputs(N_MODES)
 
     # --- set-up ------------------------------------------------------------------------------

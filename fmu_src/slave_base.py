@@ -105,6 +105,10 @@ class Var:
     feedthrough : tuple of str
         Outputs only: inputs the output depends on directly at a communication point
         (ModelStructure/Outputs); empty for every output of these FMUs.
+    derivative_of : str
+        Real variables: the variable this one is the time derivative of (FMI's
+        ``derivative`` attribute; for inputs it tells a master that they are Taylor data
+        of one signal); '' for none.
     """
 
     name: str
@@ -115,6 +119,7 @@ class Var:
     description: str = ""
     initial_dependencies: tuple[str, ...] = ()
     feedthrough: tuple[str, ...] = ()
+    derivative_of: str = ""
 
 
 def parameter_vars(names) -> tuple[Var, ...]:
@@ -569,6 +574,10 @@ def _complete_model_description(root: Element, variables: dict[str, Var]) -> Non
             typed.set("unit", v.unit)
         if v.kind == "Real" and typed.get("start") is not None:
             typed.set("start", repr(float(v.start if v.start is not None else 0.0)))
+    for sv in root.find("ModelVariables").findall("ScalarVariable"):
+        v = variables[sv.get("name")]
+        if v.derivative_of:
+            sv[0].set("derivative", str(index[v.derivative_of]))
     old = root.find("ModelStructure")
     structure = Element("ModelStructure")
     root.insert(list(root).index(old), structure)

@@ -83,7 +83,7 @@ def test_failed_runs_are_counted_and_reported(small_fmus, tmp_path):
                          seed_parameter="lag2.fail_status", n_workers=1)
     stats = run_cosim_ensemble(path, cfg)
     assert not stats.success and stats.n_diverged == 2
-    assert stats.labels == ("lag1.y", "lag2.y")
+    assert stats.labels == ("lag1.y", "lag1.n_steps", "lag2.y", "lag2.n_steps")
     assert "2 of 2 runs failed; the first (sample 0, seed 3) at t = 0.3 s" in stats.message
     assert "fmi2Error" in stats.message
     assert np.all(np.isfinite(stats.means[:4])) and np.all(np.isnan(stats.means[4:]))

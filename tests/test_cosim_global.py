@@ -162,7 +162,7 @@ def test_an_unreachable_tolerance_stops_at_once(weak_lags):
 def test_discarded_steps_halve_h(small_fmus, tmp_path):
     """lag2 refuses steps over 0.025 s: the attempts at h = 0.05, 0.025, 0.0125 s fail (a
     chain of 4h > 0.025 s) and h = 0.00625 s gives Richardson's values of that step."""
-    with probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
+    with probe_pair(small_fmus, tmp_path, "probe", max_step=0.025) as system:
         res = run_cosim(system, _global(0.1, 1.0, 1e9))
     assert res.success, res.message
     assert [a["step_s"] for a in res.attempts] == pytest.approx([0.05, 0.025, 0.0125, 0.00625])

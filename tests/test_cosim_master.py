@@ -144,12 +144,18 @@ def test_observed_threshold_matches_spectral_radius(strong_system, algorithm):
 
 def test_recording_structured_array_and_csv(weak_system, tmp_path):
     res = run_cosim(weak_system, MasterConfig(step=0.05, t_end=2.0, record_every=4))
-    assert res.labels == ("lag1.y", "lag2.y")  # default: every Real output
-    assert res.data.dtype.names == ("time", "lag1.y", "lag2.y")
+    # default: every output, of every type, in document order
+    outputs = [f"{c}.{v.name}" for c in ("lag1", "lag2")
+               for v in weak_system.components[c].variables.values() if v.causality == "output"]
+    assert res.labels == tuple(outputs) and "lag1.y" in outputs
+    assert res.data.dtype.names == ("time", *outputs)
+    for name in outputs:
+        var = weak_system.components[name[:4]].variables[name[5:]]
+        assert res.data.dtype[name] == np.dtype(var.info.dtype)
     np.testing.assert_allclose(res.times, np.arange(11) * 0.2, rtol=0, atol=1e-15)
     path = res.to_csv(tmp_path / "out.csv")
     back = read_csv(path)
-    assert list(back) == ["time", "lag1.y", "lag2.y"]
+    assert list(back) == ["time", *outputs]
     np.testing.assert_array_equal(back["lag2.y"], res.value("lag2.y"))
     with pytest.raises(KeyError, match="was not recorded"):
         res.value("lag1.u")
@@ -228,7 +234,18 @@ def test_discard_without_rollback_stops(small_fmus, tmp_path):
     assert len(res.times) == 1
 
 
-@pytest.mark.parametrize("name", ["probe", "lag"])
+def test_a_pythonfmu_discard_is_a_termination_request(small_fmus, tmp_path):
+    """pythonfmu 0.7.0 answers fmi2GetBooleanStatus(fmi2Terminated) with true after any
+    discarded step: FMI 2.0 reads that as the FMU asking to end the simulation, so the
+    master stops there, successfully, even with rollback on (fmpy does the same)."""
+    with probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
+        res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, record=REC, rollback=True))
+    assert res.success and res.t_reached == pytest.approx(0.0)
+    assert "component 'lag2' asked to end the simulation at t = 0 s" in res.message
+    assert res.n_steps == 1 and res.times[-1] == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("name", ["probe"])
 def test_discard_is_retried_with_smaller_steps(small_fmus, tmp_path, name):
     """An FMU refusing steps longer than h/4: with rollback each step is redone as 4
     sub-steps, which gives exactly the run with step h/4."""
@@ -248,7 +265,7 @@ def test_error_control_does_not_keep_retrying_a_discarded_step(small_fmus, tmp_p
     until the trial step of H = 0.025 s passes, and a discarded 2H is retried only every 32
     accepted steps (growing after every step would be rejected at every other one). The
     kept half steps give exactly the fixed run at H/2."""
-    with probe_pair(small_fmus, tmp_path, "lag", max_step=0.025) as system:
+    with probe_pair(small_fmus, tmp_path, "probe", max_step=0.025) as system:
         res = run_cosim(system, MasterConfig(step=0.1, t_end=2.0, record=REC,
                                              error_control=1e9))
         fine = run_cosim(system, MasterConfig(step=0.0125, t_end=2.0, record=REC,

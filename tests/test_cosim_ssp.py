@@ -78,9 +78,9 @@ def test_plain_ssd_folder_and_external_ssv(small_fmus, tmp_path):
         '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
         ' version="1.0" name="p"><ssv:Parameters><ssv:Parameter name="x0"><ssv:Real value="3.5"/>'
         '</ssv:Parameter></ssv:Parameters></ssv:ParameterSet>')
-    with load_system(folder, allow_unconnected_inputs=True) as system:
+    with load_system(folder) as system:
         assert system.components["a"].parameters["x0"].value == 3.5
-    with load_system(folder / "SystemStructure.ssd", allow_unconnected_inputs=True) as system:
+    with load_system(folder / "SystemStructure.ssd") as system:
         assert list(system.components) == ["a"]
     (folder / "a.ssv").unlink()
     with pytest.raises(SystemFileError, match=r"component 'a'.*'a.ssv' is missing"):
@@ -133,10 +133,21 @@ def test_not_an_fmu_and_fmi3(small_fmus, tmp_path):
     fmi3 = tmp_path / "fmi3.fmu"
     with zipfile.ZipFile(fmi3, "w") as z:
         z.writestr("modelDescription.xml", '<fmiModelDescription fmiVersion="3.0" '
-                   'modelName="x" instantiationToken="t"><CoSimulation modelIdentifier="x"/>'
-                   '<ModelVariables/></fmiModelDescription>')
-    with pytest.raises(SystemFileError, match=r"component 'a'.*FMI 3.0 FMU.*FMI 2.0"):
+                   'modelName="x" instantiationToken="t"><ScheduledExecution '
+                   'modelIdentifier="x"/><ModelVariables><Float64 name="t" valueReference="0" '
+                   'causality="independent" variability="continuous"/></ModelVariables>'
+                   '<ModelStructure/></fmiModelDescription>')
+    with pytest.raises(SystemFileError, match=r"component 'a': 'resources/Probe.fmu' \(FMI "
+                                              r"3.0\) has neither a co-simulation nor a "
+                                              r"model-exchange interface \(it has only "
+                                              r"scheduled execution\)"):
         load_system(_pair(small_fmus, tmp_path, files={SRC: fmi3}, name="t.ssp"))
+    fmi1 = tmp_path / "fmi1.fmu"
+    with zipfile.ZipFile(fmi1, "w") as z:
+        z.writestr("modelDescription.xml", '<fmiModelDescription fmiVersion="1.0" '
+                   'modelName="x" guid="g" modelIdentifier="x"/>')
+    with pytest.raises(SystemFileError, match=r"component 'a'.*FMI 1.0 FMU.*2.0 and 3.0"):
+        load_system(_pair(small_fmus, tmp_path, files={SRC: fmi1}, name="t1.ssp"))
 
 
 # --- errors: names, types, causalities -----------------------------------------------------------
@@ -236,9 +247,10 @@ def test_unconnected_input(small_fmus, tmp_path):
     path = _pair(small_fmus, tmp_path, conns=[("a", "y", "b", "u")])
     with pytest.raises(SystemFileError, match=r"input a.u is not connected and has no value in "
                                               r"the system file"):
-        load_system(path)
-    with load_system(path, allow_unconnected_inputs=True) as system:
-        assert len(system.couplings) == 1
+        load_system(path, strict=True)
+    with load_system(path) as system:  # SSP: it keeps its start value, with a warning
+        assert len(system.couplings) == 1 and system.unconnected == ("a.u",)
+        assert any("keep their start values: a.u" in w for w in system.warnings)
     # a value bound in the parameter bindings satisfies the input
     comps = [lag_component("a", SRC, u=0.5), lag_component("b", SRC)]
     with load_system(_pair(small_fmus, tmp_path, comps=comps, conns=[("a", "y", "b", "u")],

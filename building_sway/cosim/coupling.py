@@ -1,13 +1,18 @@
 """Data exchange and the two coupling algorithms for one communication step.
 
-All Real outputs the master needs (connected or recorded) live in one vector ``Y``, all
-connected inputs in one vector ``U``; each FMU reads its outputs straight into its slice of
-``Y`` and sets its inputs straight from its slice of ``U`` (ctypes arrays sharing the numpy
-buffers), and a connection is an index from ``U`` into ``Y`` (with the linear
-transformation ``U = factor * Y[src] + offset`` where one is given). Where the inputs of a
-component are fed, in order and untransformed, by consecutive entries of ``Y`` (the
-standard system: v0, v0_dot, v0_ddot, v0_dddot of the building), the component sets them
-directly from that slice of ``Y`` and nothing is copied.
+The fast path: all 64-bit float outputs the master needs (connected or recorded; an array
+takes one slot per element) live in one vector ``Y``, all connected 64-bit float inputs in
+one vector ``U``; each FMU reads its outputs straight into its slice of ``Y`` and sets its
+inputs straight from its slice of ``U`` (ctypes arrays sharing the numpy buffers, through
+the ``(function, args)`` pairs of the slave interface), and a connection is an index from
+``U`` into ``Y`` (with ``U = factor * Y[src] + offset`` where the connection converts).
+Where the inputs of a component are fed, in order and unconverted, by consecutive entries
+of ``Y`` (the standard system: v0, v0_dot, v0_ddot, v0_dddot of the building), the
+component sets them directly from that slice of ``Y`` and nothing is copied.
+
+Every other connection (integers, booleans, strings, binaries, enumerations, 32-bit
+floats, mapping transformations) is a typed link: its source value is read by name after
+the source steps, converted, and set by name on the destination.
 
 Jacobi (:meth:`Coupler.jacobi_stepper`): every input is set from the outputs at the start
 of the step, t_n, then every FMU steps [t_n, t_n + h]. Gauss-Seidel
@@ -15,8 +20,16 @@ of the step, t_n, then every FMU steps [t_n, t_n + h]. Gauss-Seidel
 the connection graph, each after setting its inputs from the latest outputs -- those of
 t_n + h for components already stepped, of t_n for the others (inside a cycle).
 
-A step returns ``None`` or the failure ``(slave, function, status)``; warnings are logged
-and collected in :attr:`Coupler.warnings`.
+Taylor data under Gauss-Seidel: inputs declared as time derivatives of one another (FMI's
+``derivative`` attribute, e.g. CableCar's v0, v0_dot, v0_ddot, v0_dddot) are the Taylor
+coefficients of one signal about the start of the consumer's step. A producer stepped
+before the consumer delivers them at t_n + h; the consumer then gets them re-expanded
+about t_n: u_j(t_n) = sum_k (-h)^k / k! u_(j+k)(t_n + h) -- the same polynomial, so the
+consumer integrates its step with data of the same order as under Jacobi.
+
+A step returns ``None``, or the failure ``(slave, function, status)``; a status of
+:data:`~building_sway.cosim.slave.TERMINATED` is the FMU asking to end the simulation.
+Warnings are logged and collected in :attr:`Coupler.warnings`.
 """
 
 from __future__ import annotations
@@ -25,41 +38,105 @@ from ctypes import c_double, c_uint
 
 import numpy as np
 
-from .slave import Slave
+from .slave import TERMINATED, Slave
 
 __all__ = ["Coupler"]
 
 
-class _Inputs:
-    """The connected inputs of one component: value references, source indices into Y,
-    transformation, and the buffer handed to fmi2SetReal (a view of Y or of U)."""
+def _chains(couplings) -> list[list[int]]:
+    """Positions (in ``couplings``) of the inputs that form derivative chains u, u', u''..."""
+    pos = {c.dest_var.name: i for i, c in enumerate(couplings) if not c.dest_var.shape}
+    children = {}
+    for i, c in enumerate(couplings):
+        parent = c.dest_var.derivative_of
+        if parent in pos and i in pos.values():
+            children[parent] = c.dest_var.name
+    roots = [n for n in pos if couplings[pos[n]].dest_var.derivative_of not in pos]
+    out = []
+    for root in roots:
+        chain, name = [], root
+        while name is not None:
+            chain.append(pos[name])
+            name = children.get(name)
+        if len(chain) > 1:
+            out.append(chain)
+    return out
 
-    def __init__(self, slave: Slave, couplings, y_index, Y: np.ndarray, U: np.ndarray, lo: int):
-        n = len(couplings)
+
+class _FloatInputs:
+    """The connected 64-bit float inputs of one component: value references, source
+    indices into Y, conversion, Taylor chains, and the buffer handed to the FMU (a view of
+    Y or of U)."""
+
+    def __init__(self, slave: Slave, couplings, y_index, Y: np.ndarray, U: np.ndarray,
+                 lo: int):
         self.slave = slave
-        self.vrs = (c_uint * n)(*[c.dest_var.vr for c in couplings])
-        self.n = n
-        self.src = np.array([y_index[(c.source, c.source_var.name)] for c in couplings],
-                            dtype=np.intp)
-        self.factor = np.array([c.factor for c in couplings])
-        self.offset = np.array([c.offset for c in couplings])
-        transformed = bool(np.any(self.factor != 1.0) or np.any(self.offset != 0.0))
+        src, factor, offset = [], [], []
+        for c in couplings:
+            y0 = y_index[(c.source, c.source_var.name)]
+            n = c.dest_var.size
+            src += range(y0, y0 + n)
+            factor += [c.factor] * n
+            offset += [c.offset] * n
+        self.n = len(src)
+        self.src = np.array(src, dtype=np.intp)
+        self.factor = np.array(factor)
+        self.offset = np.array(offset)
+        self.transformed = bool(np.any(self.factor != 1.0) or np.any(self.offset != 0.0))
+        self.chains = _chains(couplings)
+        self.shift = False  # set by the coupler: Taylor chains re-expanded (Gauss-Seidel)
         contiguous = bool(np.all(np.diff(self.src) == 1))
-        self.direct = contiguous and not transformed
+        self.direct = contiguous and not self.transformed
         if self.direct:  # set straight from Y
-            self.buf = (c_double * n).from_buffer(Y, int(self.src[0]) * 8)
+            buf = (c_double * self.n).from_buffer(Y, int(self.src[0]) * 8)
             self.u = None
         else:
-            self.buf = (c_double * n).from_buffer(U, lo * 8)
-            self.u = U[lo:lo + n]
-        self.transformed = transformed
+            buf = (c_double * self.n).from_buffer(U, lo * 8)
+            self.u = U[lo:lo + self.n]
+        self._U, self._lo, self._buf = U, lo, buf
+        self.vrs = (c_uint * len(couplings))(*[c.dest_var.vr for c in couplings])
+        self.call = slave.float_writer(self.vrs, self.n, buf)
 
-    def gather(self, Y: np.ndarray) -> None:
-        if not self.direct:
-            np.take(Y, self.src, out=self.u)
-            if self.transformed:
-                self.u *= self.factor
-                self.u += self.offset
+    def use_shift(self, Y: np.ndarray) -> None:
+        """Re-expand the Taylor chains (the sources step before this component)."""
+        if not self.chains:
+            return
+        self.shift = True
+        if self.direct:  # the shifted values need a buffer of their own
+            self.direct = False
+            self.u = self._U[self._lo:self._lo + self.n]
+            self._buf = (c_double * self.n).from_buffer(self._U, self._lo * 8)
+            self.call = self.slave.float_writer(self.vrs, self.n, self._buf)
+
+    def gather(self, Y: np.ndarray, h: float = 0.0) -> None:
+        if self.direct:
+            return
+        np.take(Y, self.src, out=self.u)
+        if self.transformed:
+            self.u *= self.factor
+            self.u += self.offset
+        if self.shift:
+            u = self.u
+            for chain in self.chains:
+                vals = [float(u[p]) for p in chain]
+                k_max = len(chain)
+                for j in range(k_max):
+                    acc, term = 0.0, 1.0
+                    for k in range(k_max - j):
+                        acc += term * vals[j + k]
+                        term *= -h / (k + 1)
+                    u[chain[j]] = acc
+
+
+class _TypedLink:
+    """A connection carried by name: any type, any conversion."""
+
+    def __init__(self, coupling, dest: Slave):
+        self.key = (coupling.source, coupling.source_var.name)
+        self.dest = dest
+        self.name = coupling.dest_var.name
+        self.convert = coupling.convert
+        self.coupling = coupling
 
 
 class Coupler:
@@ -82,41 +159,66 @@ class Coupler:
         self.order = tuple(order)
         self.warnings: list[str] = []
         self.no_set_prior = 1
-        needed: dict[str, list[str]] = {name: [] for name in slaves}
-        for c in system.couplings:
-            if c.source_var.name not in needed[c.source]:
-                needed[c.source].append(c.source_var.name)
+        self.system = system
+        comps = system.components
+        fast = [c for c in system.couplings if c.float64]  # conversions: factor, offset
+        typed = [c for c in system.couplings if not c.float64]
+        floats: dict[str, list[str]] = {name: [] for name in slaves}
+        others: dict[str, list[str]] = {name: [] for name in slaves}
+        for c in fast:
+            if c.source_var.name not in floats[c.source]:
+                floats[c.source].append(c.source_var.name)
+        for c in typed:
+            if c.source_var.name not in others[c.source]:
+                others[c.source].append(c.source_var.name)
         for comp, var in extra_outputs:
-            if var not in needed[comp]:
-                needed[comp].append(var)
-        # output vector Y: per component a contiguous slice
+            v = comps[comp].variables[var]
+            target = floats if v.is_float64 else others
+            if var not in target[comp]:
+                target[comp].append(var)
+        # output vector Y: per component a contiguous slice (an array: one slot per element)
         self.y_index: dict[tuple[str, str], int] = {}
+        self.y_names: list[str] = []
         for name in self.order:
-            for var in needed[name]:
-                self.y_index[(name, var)] = len(self.y_index)
-        self.Y = np.zeros(max(len(self.y_index), 1))
+            for var in floats[name]:
+                self.y_index[(name, var)] = len(self.y_names)
+                v = comps[name].variables[var]
+                self.y_names += [f"{name}.{var}"] * v.size
+        self.Y = np.zeros(max(len(self.y_names), 1))
         self._out: dict[str, tuple] = {}
         for name in self.order:
-            names = needed[name]
+            names = floats[name]
             if names:
                 s = slaves[name]
-                var = system.components[name].variables
+                var = comps[name].variables
                 lo = self.y_index[(name, names[0])]
-                buf = (c_double * len(names)).from_buffer(self.Y, lo * 8)
+                n = sum(var[v].size for v in names)
+                buf = (c_double * n).from_buffer(self.Y, lo * 8)
                 vrs = (c_uint * len(names))(*[var[v].vr for v in names])
-                self._out[name] = (s.get_real_fn, s.handle, vrs, len(names), buf, s)
-        # inputs: per component, from Y directly or through U
+                fn, args = s.float_reader(vrs, n, buf)
+                self._out[name] = (fn, args, s)
+        # values of the other outputs, by (component, variable), read after each step
+        self.typed_outputs = {name: tuple(v) for name, v in others.items() if v}
+        self.typed_values: dict[tuple[str, str], object] = {}
+        for name, names in self.typed_outputs.items():
+            for var in names:
+                self.typed_values[(name, var)] = comps[name].variables[var].start
+        # inputs: per component, from Y directly or through U; typed links
         by_dest: dict[str, list] = {name: [] for name in slaves}
-        for c in system.couplings:
+        for c in fast:
             by_dest[c.dest].append(c)
-        self.U = np.zeros(max(sum(len(v) for v in by_dest.values()), 1))
-        self._in: dict[str, _Inputs] = {}
+        self.U = np.zeros(max(sum(c.dest_var.size for v in by_dest.values() for c in v), 1))
+        self._in: dict[str, _FloatInputs] = {}
         pos = 0
         for name in self.order:
             if by_dest[name]:
-                self._in[name] = _Inputs(slaves[name], by_dest[name], self.y_index, self.Y,
-                                         self.U, pos)
-                pos += len(by_dest[name])
+                self._in[name] = _FloatInputs(slaves[name], by_dest[name], self.y_index,
+                                              self.Y, self.U, pos)
+                pos += self._in[name].n
+        self._links: dict[str, list[_TypedLink]] = {name: [] for name in slaves}
+        for c in typed:
+            self._links[c.dest].append(_TypedLink(c, slaves[c.dest]))
+        self.terminated: tuple[Slave, float] | None = None
 
     # --- exchange ----------------------------------------------------------------------------
     def _status(self, slave: Slave, function: str, status: int, time: float):
@@ -126,27 +228,39 @@ class Coupler:
         return (slave, function, status)
 
     def read_outputs(self, time: float, names=None):
-        """Read the outputs of ``names`` (default all) into ``Y``."""
+        """Read the outputs of ``names`` (default all) into ``Y`` and the typed values."""
         for name in (self.order if names is None else names):
             spec = self._out.get(name)
             if spec is not None:
-                fn, h, vrs, n, buf, slave = spec
-                st = fn(h, vrs, n, buf)
+                fn, args, slave = spec
+                st = fn(*args)
                 if st:
-                    fail = self._status(slave, "fmi2GetReal", st, time)
+                    fail = self._status(slave, slave.GET_FLOAT, st, time)
                     if fail:
                         return fail
+            typed = self.typed_outputs.get(name)
+            if typed:
+                values = self.slaves[name].get_values(typed, time=time)
+                for var, value in zip(typed, values):
+                    self.typed_values[(name, var)] = value
         return None
 
-    def set_inputs(self, name: str, time: float):
-        """Set the inputs of one component from ``Y`` (its connections)."""
+    def set_inputs(self, name: str, time: float, h: float = 0.0):
+        """Set the inputs of one component from ``Y`` and the typed values."""
         spec = self._in.get(name)
-        if spec is None:
-            return None
-        spec.gather(self.Y)
-        st = spec.slave.set_real_fn(spec.slave.handle, spec.vrs, spec.n, spec.buf)
-        if st:
-            return self._status(spec.slave, "fmi2SetReal", st, time)
+        if spec is not None:
+            spec.gather(self.Y, h)
+            fn, args = spec.call
+            st = fn(*args)
+            if st:
+                fail = self._status(spec.slave, spec.slave.SET_FLOAT, st, time)
+                if fail:
+                    return fail
+        for link in self._links[name]:
+            value = self.typed_values[link.key]
+            if link.convert is not None:
+                value = link.convert(value)
+            link.dest.set_value(link.name, value, time=time)
         return None
 
     def propagate_initial(self, time: float, passes: int):
@@ -158,6 +272,14 @@ class Coupler:
                     return fail
         return None
 
+    def _stepped(self, slave: Slave, st: int, t: float):
+        if st == TERMINATED:
+            if self.terminated is None:
+                end = slave.end_time if slave.end_time is not None else t
+                self.terminated = (slave, end)
+            return None
+        return self._status(slave, slave.DO_STEP, st, t)
+
     # --- one communication step ------------------------------------------------------------------
     def jacobi_stepper(self):
         """``step(t, h)``: Jacobi step [t, t + h] (all inputs from the outputs at t, then all
@@ -165,47 +287,63 @@ class Coupler:
         inner loop."""
         Y = self.Y
         gathers = [spec for spec in self._in.values() if not spec.direct]
-        sets = [(s.slave.set_real_fn, s.slave.handle, s.vrs, s.n, s.buf, s.slave)
-                for s in self._in.values()]
-        steps = [(self.slaves[n].do_step_fn, self.slaves[n].handle, self.slaves[n])
+        sets = [spec.call + (spec.slave,) for spec in self._in.values()]
+        links = any(self._links.values())
+        steps = [(self.slaves[n].stepper(self.no_set_prior), self.slaves[n])
                  for n in self.order]
         gets = list(self._out.values())
-        status = self._status
-        flag = self.no_set_prior
+        typed = bool(self.typed_outputs)
+        stepped, status = self._stepped, self._status
+        set_inputs, read_outputs = self.set_inputs, self.read_outputs
 
         def step(t: float, h: float):
-            for spec in gathers:
-                spec.gather(Y)
-            for fn, hd, vrs, n, buf, slave in sets:
-                st = fn(hd, vrs, n, buf)
-                if st and status(slave, "fmi2SetReal", st, t):
-                    return (slave, "fmi2SetReal", st)
-            for fn, hd, slave in steps:
-                st = fn(hd, t, h, flag)
-                if st and status(slave, "fmi2DoStep", st, t):
-                    return (slave, "fmi2DoStep", st)
-            for fn, hd, vrs, n, buf, slave in gets:
-                st = fn(hd, vrs, n, buf)
-                if st and status(slave, "fmi2GetReal", st, t + h):
-                    return (slave, "fmi2GetReal", st)
+            if links:
+                for name in self.order:
+                    fail = set_inputs(name, t)
+                    if fail:
+                        return fail
+            else:
+                for spec in gathers:
+                    spec.gather(Y)
+                for fn, args, slave in sets:
+                    st = fn(*args)
+                    if st and status(slave, slave.SET_FLOAT, st, t):
+                        return (slave, slave.SET_FLOAT, st)
+            for do, slave in steps:
+                st = do(t, h)
+                if st and stepped(slave, st, t):
+                    return (slave, slave.DO_STEP, st)
+            if typed:
+                return read_outputs(t + h)
+            for fn, args, slave in gets:
+                st = fn(*args)
+                if st and status(slave, slave.GET_FLOAT, st, t + h):
+                    return (slave, slave.GET_FLOAT, st)
             return None
 
         return step
 
     def gauss_seidel_stepper(self):
-        """``step(t, h)``: Gauss-Seidel step [t, t + h] in :attr:`order`."""
-        flag = self.no_set_prior
-        plan = [(name, self.slaves[name]) for name in self.order]
-        set_inputs, read_outputs, status = self.set_inputs, self.read_outputs, self._status
+        """``step(t, h)``: Gauss-Seidel step [t, t + h] in :attr:`order` (Taylor chains of
+        inputs whose sources stepped first re-expanded about t)."""
+        rank = {n: i for i, n in enumerate(self.order)}
+        for name, spec in self._in.items():
+            sources = {c.source for c in self.system.couplings
+                       if c.dest == name and c.float64}
+            if spec.chains and all(rank[s] < rank[name] for s in sources):
+                spec.use_shift(self.Y)
+        plan = [(name, self.slaves[name], self.slaves[name].stepper(self.no_set_prior))
+                for name in self.order]
+        set_inputs, read_outputs, stepped = self.set_inputs, self.read_outputs, self._stepped
 
         def step(t: float, h: float):
-            for name, slave in plan:
-                fail = set_inputs(name, t)
+            for name, slave, do in plan:
+                fail = set_inputs(name, t, h)
                 if fail:
                     return fail
-                st = slave.do_step_fn(slave.handle, t, h, flag)
-                if st and status(slave, "fmi2DoStep", st, t):
-                    return (slave, "fmi2DoStep", st)
+                st = do(t, h)
+                if st and stepped(slave, st, t):
+                    return (slave, slave.DO_STEP, st)
                 fail = read_outputs(t + h, (name,))
                 if fail:
                     return fail
@@ -214,31 +352,39 @@ class Coupler:
         return step
 
     # --- FMU state ---------------------------------------------------------------------------------
-    def save(self, time: float) -> tuple[list, np.ndarray]:
-        """States of every FMU and a copy of ``Y`` (free with :meth:`discard`)."""
+    def save(self, time: float) -> tuple[list, np.ndarray, dict]:
+        """States of every FMU and copies of ``Y`` and the typed values (free with
+        :meth:`discard`)."""
         states = []
         try:
             for name in self.order:
                 states.append(self.slaves[name].get_state(time))
         except BaseException:
-            self.discard((states, None))
+            self.discard((states, None, None))
             raise
-        return states, self.Y.copy()
+        return states, self.Y.copy(), dict(self.typed_values)
 
     def restore(self, saved, time: float) -> None:
-        """Set every FMU back to the saved state; ``Y`` too."""
-        states, y = saved
+        """Set every FMU back to the saved state; ``Y`` and the typed values too."""
+        states, y, typed = saved
         for name, state in zip(self.order, states):
             self.slaves[name].set_state(state, time)
         self.Y[:] = y
+        self.typed_values.update(typed)
 
     def discard(self, saved) -> None:
         """Free saved states."""
-        states, _ = saved
+        states = saved[0]
         for name, state in zip(self.order, states):
             self.slaves[name].free_state(state)
         states.clear()
 
-    def value(self, component: str, variable: str) -> float:
-        """Current value of a read output."""
-        return float(self.Y[self.y_index[(component, variable)]])
+    def value(self, component: str, variable: str):
+        """Current value of a read output (a float, or the typed value)."""
+        key = (component, variable)
+        if key in self.y_index:
+            v = self.system.components[component].variables[variable]
+            i = self.y_index[key]
+            return float(self.Y[i]) if not v.shape else tuple(self.Y[i:i + v.size])
+        return self.typed_values[key]
+

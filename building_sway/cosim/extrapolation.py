@@ -63,7 +63,8 @@ import numpy as np
 from ..errors import AttemptFailed, RunStopped
 from .coupling import Coupler
 from .recorder import Recorder
-from .stepping import _fail, check_divergence, progress_bar, squared_limit
+from .slave import status_name
+from .stepping import _fail, check_divergence, check_terminated, progress_bar, squared_limit
 
 __all__ = ["run_global_error_control", "ORDER_BAND", "TARGET", "AGREE"]
 
@@ -233,10 +234,11 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                     a = n + j * size
                     fail = step(t0 + a * tick, size * tick)
                     stats["n_fmu_steps"] += n_comp
+                    check_terminated(coupler)
                     if fail:
                         if fail[2] != 2:  # error, fatal, pending: no retry
                             raise _fail(fail, t0 + a * tick)
-                        raise AttemptFailed(f"{fail[0].name}: fmi2Discard at t = "
+                        raise AttemptFailed(f"{fail[0].name}: {status_name(2, fail[0].version)} at t = "
                                       f"{t0 + a * tick:.9g} s (step {size * tick:.6g} s)")
                     if not (y @ y <= lim2):
                         try:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Iterable, Sequence
 
-__all__ = ["strongly_connected_components", "gauss_seidel_order"]
+__all__ = ["strongly_connected_components", "gauss_seidel_order", "feedthrough_loops"]
 
 
 def strongly_connected_components(nodes: Sequence[str], edges: Iterable[tuple[str, str]]
@@ -111,3 +111,59 @@ def gauss_seidel_order(nodes: Sequence[str], edges: Iterable[tuple[str, str]]
     cycles = tuple(tuple(s) for s in sccs if len(s) > 1 or s[0] in loops)
     order = tuple(n for s in sccs for n in s)
     return order, cycles
+
+
+def feedthrough_loops(components, couplings) -> tuple[tuple[str, ...], ...]:
+    """Direct-feedthrough (algebraic) loops of a system.
+
+    Nodes are ``"<component>.<variable>"``; an edge runs from every connected output to the
+    input it feeds, and from every input of a component to each of its outputs that depends
+    on it directly (``Variable.dependencies``; ``None``, an output of a model description
+    that lists no dependencies, depends on every input, as FMI 2.0 and 3.0 specify). Each
+    strongly connected component with more than one node is a loop; returned as the input
+    and output names along it, in graph order.
+    """
+    edges: list[tuple[str, str]] = []
+    nodes: list[str] = []
+    for comp in components.values():
+        inputs = [v.name for v in comp.variables.values() if v.causality == "input"]
+        for v in comp.variables.values():
+            if v.causality == "output":
+                deps = inputs if v.dependencies is None else [d for d in v.dependencies
+                                                              if d in inputs]
+                for d in deps:
+                    edges.append((f"{comp.name}.{d}", f"{comp.name}.{v.name}"))
+    for c in couplings:
+        edges.append((f"{c.source}.{c.source_var.name}", f"{c.dest}.{c.dest_var.name}"))
+    for a, b in edges:
+        for n in (a, b):
+            if n not in nodes:
+                nodes.append(n)
+    succ: dict[str, list[str]] = {n: [] for n in nodes}
+    for a, b in edges:
+        succ[a].append(b)
+    loops = []
+    for scc in strongly_connected_components(nodes, edges):
+        if len(scc) > 1:
+            loops.append(_cycle_through(scc, succ))
+    return tuple(loops)
+
+
+def _cycle_through(scc: list[str], succ) -> tuple[str, ...]:
+    """A shortest cycle through the first node of ``scc`` (breadth-first inside it)."""
+    inside, start = set(scc), scc[0]
+    parent: dict[str, str] = {}
+    queue, seen = [start], {start}
+    while queue:
+        node = queue.pop(0)
+        for nxt in succ[node]:
+            if nxt == start:
+                path = [node]
+                while path[-1] != start:
+                    path.append(parent[path[-1]])
+                return tuple(reversed(path))
+            if nxt in inside and nxt not in seen:
+                seen.add(nxt)
+                parent[nxt] = node
+                queue.append(nxt)
+    return tuple(scc)  # pragma: no cover - an SCC always has such a cycle

@@ -79,14 +79,17 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import FMIStatusError, ParameterError, RunStopped, SystemFileError
+from ..errors import (FMIStatusError, ParameterError, RunStopped, SimulationTerminated,
+                      SystemFileError)
 from ..results import TrajectoryResult
 from ..validation import choice, integer, non_negative, positive, range_error, real
 from .coupling import Coupler
 from .extrapolation import run_global_error_control
 from .recorder import Recorder
-from .slave import Slave, claim_logger
+from .fmi2 import claim_logger
+from .slave import Slave, open_slave
 from .stepping import check_divergence, run_error_control, run_fixed
+from .variables import check_value, element_names
 from .system import System, load_system
 
 __all__ = ["ALGORITHMS", "ERROR_ESTIMATES", "MasterConfig", "CosimResult", "Master", "run_cosim"]
@@ -95,6 +98,9 @@ __all__ = ["ALGORITHMS", "ERROR_ESTIMATES", "MasterConfig", "CosimResult", "Mast
 ALGORITHMS = ("jacobi", "gauss-seidel")
 #: What error control bounds: the error each step adds, or the error of the result.
 ERROR_ESTIMATES = ("local", "global")
+#: Integrators of model-exchange components: fmpy's CVode (BDF), fixed-step forward Euler,
+#: or a method of scipy's solve_ivp.
+INTEGRATORS = ("cvode", "euler", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 @dataclass(frozen=True)
@@ -161,6 +167,10 @@ class MasterConfig:
     output_limit: float = 1e10
     order: tuple[str, ...] | None = None
     progress: bool | None = None
+    integrator: str = "cvode"
+    integrator_rtol: float = 1e-6
+    integrator_atol: float | None = None
+    integrator_step: float | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -196,6 +206,17 @@ class MasterConfig:
             set_(self, "record", tuple(str(r) for r in self.record))
         if self.order is not None:
             set_(self, "order", tuple(str(o) for o in self.order))
+        choice("integrator", self.integrator, INTEGRATORS)
+        set_(self, "integrator_rtol", positive("integrator_rtol", self.integrator_rtol))
+        if self.integrator_atol is not None:
+            set_(self, "integrator_atol", positive("integrator_atol", self.integrator_atol,
+                                                   "(units of the states)"))
+        if self.integrator_step is not None:
+            set_(self, "integrator_step", positive("integrator_step", self.integrator_step,
+                                                   "s"))
+        elif self.integrator == "euler":
+            raise ParameterError("integrator = 'euler' needs integrator_step (the fixed "
+                                 "Euler step [s] of model-exchange components)")
 
     @property
     def n_steps(self) -> int:
@@ -337,6 +358,7 @@ class Master:
         names = config.record if config.record is not None else tuple(system.output_names())
         self.record_names = tuple(names)
         self._record_vars = [system.resolve_output(n) for n in names]
+        self.columns = tuple(system.columns_of(names))
         dup = sorted({n for n in names if list(names).count(n) > 1})
         if dup:
             raise ParameterError(f"record lists {dup[0]!r} more than once")
@@ -356,10 +378,11 @@ class Master:
                         f"{comp.name!r} ({comp.model_identifier} FMU, {comp.fmu_path.name}) "
                         "does not support it (canGetAndSetFMUstate is false); run it with "
                         "fixed steps and rollback off")
+        claim_logger()
         self.slaves: dict[str, Slave] = {}
         try:
             for name, comp in system.components.items():
-                self.slaves[name] = Slave(comp)
+                self.slaves[name] = open_slave(comp, config)
         except BaseException:
             self.close()
             raise
@@ -384,18 +407,9 @@ class Master:
     def _values(self, overrides: Mapping[str, Any] | None) -> dict[str, dict[str, Any]]:
         values = {name: {p.name: p.value for p in comp.parameters.values()}
                   for name, comp in self.system.components.items()}
-        connected = {(c.dest, c.dest_var.name) for c in self.system.couplings}
         for key, value in (overrides or {}).items():
-            comp, sep, var = str(key).partition(".")
-            if not sep or comp not in self.system.components:
-                raise ParameterError(f"parameter {key!r}: not '<component>.<variable>' of "
-                                     "this system (components: "
-                                     + ", ".join(self.system.components) + ")")
-            v = self.system.components[comp].variables.get(var)
-            if v is None or v.causality not in ("parameter", "input") or (comp, var) in connected:
-                raise ParameterError(f"parameter {key!r}: component {comp!r} has no parameter or "
-                                     f"unconnected input {var!r}")
-            values[comp][var] = value
+            comp, v = self.system.settable(str(key))
+            values[comp][v.name] = check_value(v, value, str(key))
         return values
 
     def _prepare(self, overrides) -> None:
@@ -407,7 +421,7 @@ class Master:
                 s.free()  # FMI 2.0: after fmi2Fatal only fmi2FreeInstance is allowed
                 s = None
             if s is None:
-                self.slaves[name] = Slave(comp)
+                self.slaves[name] = open_slave(comp, cfg)
             elif self._runs:
                 s.reset()
         self._runs += 1  # from here on the instances need a reset before the next run
@@ -418,6 +432,9 @@ class Master:
             s.setup(cfg.t_start, cfg.t_end)
         for s in self.slaves.values():
             s.enter_initialization(cfg.t_start)
+
+    def _record_layout(self, coupler):
+        return _record_columns(coupler, self._record_vars, self.record_names)
 
     # --- running ------------------------------------------------------------------------------
     def run(self, parameters: Mapping[str, Any] | None = None) -> CosimResult:
@@ -437,7 +454,7 @@ class Master:
         cfg = self.config
         coupler = recorder = None
         stats = dict(n_steps=0, n_rejected=0, n_fmu_steps=0, min_step=math.inf, history=[])
-        notes: list[str] = []
+        notes: list[str] = list(self.system.warnings)
         if cfg.algorithm == "gauss-seidel":
             for cycle in self.system.cycles:
                 first = [n for n in self.order if n in cycle][0]
@@ -452,10 +469,11 @@ class Master:
             coupler = Coupler(self.slaves, self.system,
                               [(c, v.name) for c, v in self._record_vars], self.order)
             coupler.no_set_prior = 0 if cfg.uses_rollback else 1
-            index = [coupler.y_index[(c, v.name)] for c, v in self._record_vars]
-            recorder = Recorder(self.record_names, index, cfg.n_steps // cfg.record_every + 2)
+            names, index, typed = self._record_layout(coupler)
+            recorder = Recorder(names, index, cfg.n_steps // cfg.record_every + 2, typed,
+                                self.columns, coupler.typed_values)
             if cfg.global_error_control:
-                stats["estimates"] = Recorder(self.record_names, index, cfg.n_steps + 2)
+                stats["estimates"] = Recorder(names, index, cfg.n_steps + 2)
             fail = coupler.propagate_initial(cfg.t_start, len(self.slaves))
             if fail:
                 raise fail[0].fail(fail[1], fail[2], cfg.t_start)
@@ -472,6 +490,13 @@ class Master:
             t_reached = loop(coupler, recorder, cfg, stats)
             message = (f"{stats['n_steps']} steps to t = {t_reached:.9g} s ({cfg.algorithm}"
                        + _control_note(cfg, stats) + ")")
+        except SimulationTerminated as end:
+            component, t_reached = end.args
+            if recorder is not None and not recorder.last_time >= t_reached:
+                recorder.record(t_reached, coupler.Y)
+            message = (f"component {component!r} asked to end the simulation at t = "
+                       f"{t_reached:.9g} s: stopped there after {stats['n_steps']} steps "
+                       f"({cfg.algorithm}{_control_note(cfg, stats)})")
         except RunStopped as stop:
             success, message = False, str(stop.args[0])
             t_reached = stop.args[1]
@@ -488,9 +513,9 @@ class Master:
         warnings = tuple(dict.fromkeys(coupler.warnings if coupler is not None else ())) \
             + tuple(notes)
         if recorder is None:
-            recorder = Recorder(self.record_names, [0] * len(self.record_names), 1)
+            recorder = Recorder(self.columns, [0] * len(self.columns), 1)
         return CosimResult(
-            data=recorder.table(), labels=self.record_names, success=success, message=message,
+            data=recorder.table(), labels=self.columns, success=success, message=message,
             t_reached=t_reached, n_steps=stats["n_steps"], n_rejected=stats["n_rejected"],
             n_fmu_steps=stats["n_fmu_steps"], min_step=stats["min_step"], warnings=warnings,
             order=self.order if cfg.algorithm == "gauss-seidel" else tuple(self.system.components),
@@ -499,6 +524,21 @@ class Master:
             error_estimates=(stats["estimates"].table() if "estimates" in stats
                              else np.empty(0)),
             attempts=tuple(stats.get("attempts", ())))
+
+
+def _record_columns(coupler, record_vars, record_names):
+    """Float columns (names, indices into Y) and typed columns of the recorded outputs."""
+    names, index, typed = [], [], []
+    for (comp, var), qualified in zip(record_vars, record_names):
+        cols = element_names(qualified, var)
+        if var.is_float64:
+            i0 = coupler.y_index[(comp, var.name)]
+            names += cols
+            index += range(i0, i0 + len(cols))
+        else:
+            typed += [(col, var.info.dtype, (comp, var.name), k if var.shape else None)
+                      for k, col in enumerate(cols)]
+    return names, index, typed
 
 
 def _control_note(cfg: MasterConfig, stats: dict) -> str:

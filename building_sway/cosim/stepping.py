@@ -17,10 +17,11 @@ import numpy as np
 
 from .coupling import Coupler
 from .recorder import Recorder
-from ..errors import FMIStatusError, RunStopped
+from .slave import status_name
+from ..errors import FMIStatusError, RunStopped, SimulationTerminated
 
-__all__ = ["RunStopped", "run_fixed", "run_error_control", "check_divergence", "squared_limit",
-           "progress_bar"]
+__all__ = ["run_fixed", "run_error_control", "check_divergence", "check_terminated",
+           "squared_limit", "progress_bar"]
 
 
 LEARNED_GROWTH_STEPS = 32  # accepted steps a measured error growth is used for
@@ -53,6 +54,14 @@ def check_divergence(coupler: Coupler, t: float, limit: float, values=None,
         comp, var = next(k for k, j in coupler.y_index.items() if j == i)
         raise RunStopped(f"diverged at t = {t:.9g} s: {what}{comp}.{var} = {float(y[i])!r} exceeds "
                    f"output_limit = {limit:g} (or is not finite)", t)
+
+
+def check_terminated(coupler: Coupler) -> None:
+    """Raise :class:`SimulationTerminated` when an FMU asked to end the simulation in the
+    step just taken (all components have finished that step)."""
+    if coupler.terminated is not None:
+        slave, time = coupler.terminated
+        raise SimulationTerminated(slave.name, time)
 
 
 def _fail(fail, t: float, note: str = "") -> FMIStatusError:
@@ -94,6 +103,7 @@ def run_fixed(coupler: Coupler, recorder: Recorder, cfg, stats: dict) -> float:
                 if t1 - t < min_step:
                     min_step = t1 - t
             stats["n_steps"] = k + 1
+            check_terminated(coupler)
             if not (y @ y <= lim2):
                 check_divergence(coupler, t1, cfg.output_limit)
             if (k + 1) % every == 0 or k + 1 == n_steps:
@@ -123,7 +133,7 @@ def _substeps(coupler: Coupler, step, cfg, n: int, big: int, tick: float, stats)
                 b = t0 + (n + (j + 1) * m) * tick
                 fail = step(a, b - a)
                 stats["n_fmu_steps"] += n_comp
-                if fail:
+                if fail or coupler.terminated is not None:
                     break
             if not fail:
                 stats["min_step"] = min(stats["min_step"], m * tick)
@@ -135,7 +145,7 @@ def _substeps(coupler: Coupler, step, cfg, n: int, big: int, tick: float, stats)
                 raise _fail(fail, a, f"discarded even as {parts} sub-steps of "
                                      f"{m * tick:.3g} s (max_halvings = {cfg.max_halvings})")
             coupler.warnings.append(
-                f"{fail[0].name}: fmi2Discard at t = {a:.9g} s; retrying the step "
+                f"{fail[0].name}: {status_name(2, fail[0].version)} at t = {a:.9g} s; retrying the step "
                 f"[{t:.9g}, {t + big * tick:.9g}] s as {2 * parts} sub-steps")
             coupler.restore(saved, t)
             parts *= 2
@@ -183,14 +193,17 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                 err = math.inf
                 fail = step(t, t1 - t)
                 stats["n_fmu_steps"] += n_comp
+                check_terminated(coupler)
                 if fail is None:
                     y_big = y.copy()
                     coupler.restore(saved, t)
                     fail = step(t, tm - t)
                     stats["n_fmu_steps"] += n_comp
+                    check_terminated(coupler)
                     if fail is None:
                         fail = step(tm, t1 - tm)
                         stats["n_fmu_steps"] += n_comp
+                        check_terminated(coupler)
                     if fail is None:
                         with np.errstate(invalid="ignore", over="ignore"):
                             err = float(np.max(np.abs(y - y_big) / (tol + rtol * np.abs(y))))
@@ -223,7 +236,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                     stats["n_rejected"] += 1
                     rejected = (n, m, err)  # a discard (err = inf): 2m not retried soon
                     if fail is not None:
-                        coupler.warnings.append(f"{fail[0].name}: fmi2Discard at t = "
+                        coupler.warnings.append(f"{fail[0].name}: {status_name(2, fail[0].version)} at t = "
                                                 f"{t:.9g} s; step halved")
                     coupler.restore(saved, t)
                     m //= 2

@@ -1,20 +1,34 @@
-"""A system checked against its FMUs: variables, connections, parameter values, order.
+"""A system checked against its FMUs: variables, interfaces, connections, parameter values,
+order and direct-feedthrough loops.
 
 :func:`load_system` reads an SSP (:mod:`building_sway.cosim.ssp`), extracts every FMU it
 names into a private temporary folder, reads their model descriptions with fmpy and checks
-that the system fits them. Every inconsistency raises a
-:class:`~building_sway.errors.SystemFileError` naming the component and the variable:
+that the system fits them. FMUs of FMI 2.0 and 3.0 may be mixed. Each component runs
+through its co-simulation interface, or through its model-exchange interface stepped by an
+integrator inside the master (:mod:`building_sway.cosim.model_exchange`): the SSP
+component's ``implementation`` attribute, then the ``interface`` argument decide, else
+co-simulation where the FMU has it.
 
-* a missing or unreadable FMU file, an FMU that is not FMI 2.0 co-simulation;
+Every inconsistency raises a :class:`~building_sway.errors.SystemFileError` naming the
+component and the variable:
+
+* a missing or unreadable FMU file, an FMU without the requested interface (neither
+  co-simulation nor model exchange, or only scheduled execution);
 * a declared connector, connection end or parameter name the FMU does not have (with the
-  closest names it does have), a connector whose kind or type contradicts the FMU variable's
-  causality or type, a parameter value of the wrong type or for a variable that cannot be
-  set;
+  closest names it does have), a connector whose kind or type contradicts the FMU
+  variable's causality or type, a parameter value of the wrong type, out of range, an
+  enumeration item that does not exist, or for a variable that cannot be set;
 * a connection that does not run from an output to an input, between variables of
-  different types, or not of type Real (the only type this master transfers);
-* duplicate connections, an input fed by two connections or both connected and bound;
-* an input that is neither connected nor given a value in the system file (unless
-  ``allow_unconnected_inputs``: then it keeps the FMU's start value).
+  different value types without an SSP transformation that converts them, or of a type
+  the master cannot transfer (Clock);
+* duplicate connections, an input fed by two connections or both connected and bound.
+
+Inputs that are neither connected nor bound keep their start values, as SSP specifies;
+each is named in :attr:`System.warnings` (``strict=True`` refuses them instead). A cycle of
+direct feedthrough (an output depending directly on an input, by the FMU's
+``dependencies``, or on every input where the FMU gives none, as FMI specifies, wired back
+to that input) is an algebraic loop: :attr:`System.loops` lists them and the warnings say
+so, whatever the coupling algorithm.
 
 The :class:`System` also holds the Gauss-Seidel order and the cycles of its connection
 graph (:mod:`building_sway.cosim.graph`). Close it (or use it as a context manager) to
@@ -26,33 +40,29 @@ from __future__ import annotations
 import difflib
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
-from ..errors import SystemFileError
-from .graph import gauss_seidel_order
+from ..errors import ParameterError, SystemFileError
+from .graph import feedthrough_loops, gauss_seidel_order
 from .ssp import ConnectionSpec, SystemDescription, read_ssd
+from .variables import Variable, check_value, element_names, parse_value, read_variables
 
-__all__ = ["Variable", "ComponentModel", "Coupling", "System", "load_system"]
+__all__ = ["ComponentModel", "Coupling", "System", "load_system", "INTERFACES"]
+
+#: The FMI interfaces the master can run a component through.
+INTERFACES = ("CoSimulation", "ModelExchange")
+_ALIASES = {"cs": "CoSimulation", "co-simulation": "CoSimulation", "cosimulation":
+            "CoSimulation", "me": "ModelExchange", "model-exchange": "ModelExchange",
+            "modelexchange": "ModelExchange"}
 
 _KIND_TO_CAUSALITY = {"input": ("input",), "output": ("output",),
-                      "parameter": ("parameter",), "calculatedParameter": ("calculatedParameter",),
-                      "inout": ()}
-
-
-@dataclass(frozen=True)
-class Variable:
-    """An FMU variable: name, type (Real, Integer, Boolean, String), causality,
-    variability, value reference, start value (or None) and unit."""
-
-    name: str
-    type: str
-    causality: str
-    variability: str
-    vr: int
-    start: Any = None
-    unit: str | None = None
+                      "parameter": ("parameter", "structuralParameter"),
+                      "calculatedParameter": ("calculatedParameter",), "inout": ()}
+# SSP connector / ssv value types -> the kinds of FMU variable they fit
+_SSP_KINDS = {"Real": ("float",), "Integer": ("int",), "Boolean": ("bool",),
+              "String": ("str",), "Enumeration": ("enum",), "Binary": ("bytes",)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,16 +72,20 @@ class ComponentModel:
     Attributes
     ----------
     name : str
-        Component name in the system.
+        Component name in the system (a path ``sub.comp`` inside nested systems).
     fmu_path : Path
         Local FMU file.
     unzipdir : str
         Folder the FMU is extracted to.
     model_description : fmpy.model_description.ModelDescription
     variables : dict
-        Name -> :class:`Variable`.
+        Name -> :class:`~building_sway.cosim.variables.Variable`.
     parameters : dict
         Name -> :class:`~building_sway.cosim.ssp.ParameterValue` bound in the system file.
+    fmi_version : int
+        2 or 3.
+    interface : str
+        ``"CoSimulation"`` or ``"ModelExchange"``: how the master runs it.
     """
 
     name: str
@@ -80,20 +94,35 @@ class ComponentModel:
     model_description: Any
     variables: dict
     parameters: dict
+    fmi_version: int = 2
+    interface: str = "CoSimulation"
+
+    @property
+    def _interface(self):
+        md = self.model_description
+        return md.coSimulation if self.interface == "CoSimulation" else md.modelExchange
 
     @property
     def model_identifier(self) -> str:
-        """The co-simulation model identifier (name of the shared library)."""
-        return self.model_description.coSimulation.modelIdentifier
+        """The model identifier of the interface used (name of the shared library)."""
+        return self._interface.modelIdentifier
 
     @property
     def guid(self) -> str:
+        """FMI 2.0 guid or FMI 3.0 instantiationToken."""
         return self.model_description.guid
 
     @property
     def can_get_and_set_state(self) -> bool:
-        """The FMU's ``canGetAndSetFMUstate`` capability flag."""
-        return bool(self.model_description.coSimulation.canGetAndSetFMUstate)
+        """The interface's ``canGetAndSetFMUstate`` capability flag."""
+        return bool(self._interface.canGetAndSetFMUstate)
+
+    @property
+    def label(self) -> str:
+        """``'name' (ModelName FMU, FMI 3.0 CS)`` for messages."""
+        kind = "CS" if self.interface == "CoSimulation" else "ME"
+        return (f"{self.name!r} ({self.model_identifier} FMU, FMI "
+                f"{self.fmi_version}.0 {kind})")
 
     def outputs(self) -> list[str]:
         """Names of the output variables, in model-description order."""
@@ -113,7 +142,12 @@ class ComponentModel:
 
 @dataclass(frozen=True)
 class Coupling:
-    """A resolved connection: source output, destination input, linear transformation."""
+    """A resolved connection from an output to an input.
+
+    ``convert`` maps a source value to the destination's (None: passed unchanged); for
+    64-bit floats ``factor`` and ``offset`` give the same map, ``y = factor x + offset``
+    (an SSP linear transformation composed with a unit conversion).
+    """
 
     source: str
     source_var: Variable
@@ -121,10 +155,17 @@ class Coupling:
     dest_var: Variable
     factor: float = 1.0
     offset: float = 0.0
+    convert: Callable | None = field(default=None, compare=False)
+    note: str = ""
 
     @property
     def label(self) -> str:
         return f"{self.source}.{self.source_var.name} -> {self.dest}.{self.dest_var.name}"
+
+    @property
+    def float64(self) -> bool:
+        """Both ends 64-bit floats (the master's fast path; factor/offset apply)."""
+        return self.source_var.is_float64 and self.dest_var.is_float64
 
 
 class System:
@@ -139,57 +180,85 @@ class System:
     order : tuple of str
         Gauss-Seidel stepping order (topological, document order inside cycles).
     cycles : tuple of tuple of str
-        Cycles of the connection graph.
+        Cycles of the connection graph (components).
+    loops : tuple of tuple of str
+        Direct-feedthrough loops: cycles of ``"<component>.<variable>"`` (inputs and the
+        outputs that depend on them directly, through connections).
+    unconnected : tuple of str
+        Inputs neither connected nor bound: they keep their start values.
+    warnings : tuple of str
+        What the reader and the checks found worth saying (unsupported SSP elements,
+        unconnected inputs, loops).
     """
 
     def __init__(self, description: SystemDescription, components: dict,
-                 couplings: tuple, workdir: tempfile.TemporaryDirectory | None):
+                 couplings: tuple, workdir: tempfile.TemporaryDirectory | None,
+                 unconnected: tuple = (), warnings: tuple = ()):
         self.description = description
         self.components = components
         self.couplings = couplings
         edges = [(c.source, c.dest) for c in couplings]
         self.order, self.cycles = gauss_seidel_order(list(components), edges)
+        self.loops = feedthrough_loops(components, couplings)
+        self.unconnected = tuple(unconnected)
+        notes = list(warnings)
+        for loop in self.loops:
+            notes.append("direct-feedthrough loop " + " -> ".join(loop + loop[:1]) + ": an "
+                         "algebraic loop, which this master does not iterate; each input of "
+                         "it takes the value of the previous communication point (Jacobi) or "
+                         "of the component stepped before it (Gauss-Seidel)")
+        self.warnings = tuple(notes)
         self._workdir = workdir
 
-    def output_names(self) -> list[str]:
-        """``"<component>.<variable>"`` of every Real output, in document order."""
+    def output_names(self, *, every_type: bool = True) -> list[str]:
+        """``"<component>.<variable>"`` of every output in document order (only 64-bit
+        floats with ``every_type=False``)."""
         return [f"{c.name}.{v.name}" for c in self.components.values()
-                for v in c.variables.values() if v.causality == "output" and v.type == "Real"]
+                for v in c.variables.values() if v.causality == "output"
+                and v.info.kind != "clock" and (every_type or v.is_float64)]
 
     def resolve_output(self, qualified: str) -> tuple[str, Variable]:
-        """(component, variable) of a Real output ``"<component>.<variable>"``."""
-        comp, sep, var = qualified.partition(".")
-        if not sep or comp not in self.components:
-            raise SystemFileError(f"{qualified!r} is not '<component>.<variable>' of this "
-                                  "system (components: " + ", ".join(self.components) + ")")
+        """(component, variable) of an output ``"<component>.<variable>"`` of any type."""
+        comp, var = self._split(qualified, "output")
         v = self.components[comp].variable(var, f"output {qualified!r}")
-        if v.causality != "output" or v.type != "Real":
-            raise SystemFileError(f"{qualified!r} is a {v.type} {v.causality}, not a Real "
-                                  "output")
+        if v.causality != "output" or v.info.kind == "clock":
+            raise SystemFileError(f"{qualified!r} is a {v.type} {v.causality}, not an output "
+                                  "that can be recorded")
+        return comp, v
+
+    def _split(self, qualified: str, what: str) -> tuple[str, str]:
+        for comp in sorted(self.components, key=len, reverse=True):
+            if qualified.startswith(comp + "."):
+                return comp, qualified[len(comp) + 1:]
+        raise SystemFileError(f"{qualified!r} is not '<component>.<variable>' of this system "
+                              "(components: " + ", ".join(self.components) + ")")
+
+    def settable(self, qualified: str) -> tuple[str, Variable]:
+        """(component, variable) of a parameter or an input that is not connected."""
+        try:
+            comp, var = self._split(qualified, "parameter")
+        except SystemFileError as exc:
+            raise ParameterError(str(exc)) from None
+        v = self.components[comp].variables.get(var)
+        connected = {(c.dest, c.dest_var.name) for c in self.couplings}
+        if v is None or v.causality not in ("parameter", "input", "structuralParameter") \
+                or (comp, var) in connected or v.variability == "constant":
+            raise ParameterError(f"parameter {qualified!r}: component {comp!r} has no "
+                                 f"parameter or unconnected input {var!r}")
         return comp, v
 
     def coerce(self, qualified: str, text: str):
         """The value of the text ``text`` for variable ``"<component>.<variable>"``, typed
         after the FMU variable (``ParameterError`` naming it if the text does not fit)."""
-        from ..errors import ParameterError
+        comp, v = self.settable(qualified)
+        return parse_value(v, text, qualified)
 
-        comp, sep, var = qualified.partition(".")
-        v = self.components[comp].variables.get(var) if comp in self.components else None
-        if not sep or v is None:
-            raise ParameterError(f"{qualified!r} is not '<component>.<variable>' of this system")
-        try:
-            if v.type == "Real":
-                return float(text)
-            if v.type == "Integer":
-                return int(text)
-            if v.type == "Boolean":
-                if text.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError(text)
-                return text.lower() in ("true", "1")
-        except ValueError:
-            raise ParameterError(f"{qualified} = {text!r} is invalid; valid range: a "
-                                 f"{v.type} value") from None
-        return text
+    def columns_of(self, names) -> list[str]:
+        """CSV column names of recorded outputs (arrays: one per element)."""
+        out = []
+        for n in names:
+            out += element_names(n, self.resolve_output(n)[1])
+        return out
 
     def close(self) -> None:
         """Delete the extracted FMUs."""
@@ -208,15 +277,7 @@ class System:
                 f"{len(self.couplings)} connections)")
 
 
-def _variables(md) -> dict[str, Variable]:
-    out = {}
-    for v in md.modelVariables:
-        out[v.name] = Variable(name=v.name, type=v.type, causality=v.causality,
-                               variability=v.variability, vr=v.valueReference,
-                               start=v.start, unit=getattr(v, "unit", None))
-    return out
-
-
+# --- loading the FMUs ----------------------------------------------------------------------
 def _fmi_version(local: Path) -> str | None:
     """fmiVersion of an FMU's model description (None if it cannot be read here)."""
     import zipfile
@@ -239,22 +300,41 @@ def _load_fmu(name: str, source: str, local: Path, unzip_root: Path, cache: dict
         return cache[key]
     label = f"component {name!r}"
     version = _fmi_version(local)
-    if version is not None and version != "2.0":
+    if version is not None and version.split(".")[0] not in ("2", "3"):
         raise SystemFileError(f"{label}: {source!r} is an FMI {version} FMU; this master "
-                              "runs FMI 2.0 co-simulation FMUs only")
+                              "runs FMI 2.0 and 3.0 FMUs")
     try:
         md = read_model_description(str(local))
     except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
         raise SystemFileError(f"{label}: {source!r} is not a readable FMU: {exc}") from None
-    if md.fmiVersion != "2.0":
-        raise SystemFileError(f"{label}: {source!r} is an FMI {md.fmiVersion} FMU; this master "
-                              "runs FMI 2.0 co-simulation FMUs only")
-    if md.coSimulation is None:
-        raise SystemFileError(f"{label}: {source!r} has no co-simulation interface (FMI 2.0 "
-                              "CoSimulation); model exchange is not supported")
     unzipdir = extract(str(local), unzipdir=str(unzip_root / f"fmu{len(cache)}"))
     cache[key] = (md, unzipdir)
     return cache[key]
+
+
+def _choose_interface(name: str, source: str, md, implementation: str, wanted) -> str:
+    label = f"component {name!r}"
+    have = [i for i, part in (("CoSimulation", md.coSimulation),
+                              ("ModelExchange", md.modelExchange)) if part is not None]
+    want = wanted.get(name) if isinstance(wanted, dict) else wanted
+    if want is not None:
+        want = _ALIASES.get(str(want).strip().lower(), want)
+        if want not in INTERFACES:
+            raise ParameterError(f"interface = {want!r} is invalid for component {name!r}; "
+                                 "valid range: one of 'CoSimulation', 'ModelExchange'")
+    if implementation not in ("any", None) and want is None:
+        want = implementation
+    if not have:
+        others = " (it has only scheduled execution)" if getattr(
+            md, "scheduledExecution", None) is not None else ""
+        raise SystemFileError(f"{label}: {source!r} (FMI {md.fmiVersion}) has neither a "
+                              f"co-simulation nor a model-exchange interface{others}")
+    if want is None:
+        return have[0]
+    if want not in have:
+        raise SystemFileError(f"{label}: {source!r} (FMI {md.fmiVersion}) has no {want} "
+                              f"interface (it has {', '.join(have)})")
+    return want
 
 
 def _check_connectors(comp: ComponentModel, spec) -> None:
@@ -265,23 +345,38 @@ def _check_connectors(comp: ComponentModel, spec) -> None:
             raise SystemFileError(
                 f"connector {comp.name}.{c.name} is declared kind={c.kind!r}, but the FMU "
                 f"variable has causality {var.causality!r}")
-        if c.type and c.type != var.type:
+        if c.type and var.info.kind not in _SSP_KINDS.get(c.type, (c.type,)) \
+                and c.type != var.type:
             raise SystemFileError(f"connector {comp.name}.{c.name} is declared {c.type}, but the "
                                   f"FMU variable is {var.type}")
 
 
-def _check_parameters(comp: ComponentModel) -> None:
+def _check_parameters(comp: ComponentModel) -> dict:
+    """The bound values, checked and in the variables' Python form."""
+    values = {}
     for p in comp.parameters.values():
         what = f"parameter value {comp.name}.{p.name}"
         var = comp.variable(p.name, what)
-        if var.causality not in ("parameter", "input"):
+        if var.causality not in ("parameter", "input", "structuralParameter"):
             raise SystemFileError(f"{what}: the FMU variable has causality {var.causality!r}; "
                                   "only parameters and inputs can be given values")
         if var.variability == "constant":
             raise SystemFileError(f"{what}: the FMU variable is a constant")
-        if p.type != var.type:
+        if var.info.kind not in _SSP_KINDS.get(p.type, ()) and p.type != var.type:
             raise SystemFileError(f"{what} is given as {p.type}, but the FMU variable is "
                                   f"{var.type}")
+        try:
+            values[p.name] = check_value(var, p.value, f"{comp.name}.{p.name}")
+        except ParameterError as exc:
+            raise SystemFileError(str(exc)) from None
+    return values
+
+
+def _converter(c: ConnectionSpec, src: Variable, dst: Variable, label: str, units):
+    """(factor, offset, convert, note) of a connection, or SystemFileError."""
+    from . import transforms
+
+    return transforms.connection_map(c, src, dst, label, units)
 
 
 def _couplings(desc: SystemDescription, comps: dict[str, ComponentModel],
@@ -307,12 +402,12 @@ def _couplings(desc: SystemDescription, comps: dict[str, ComponentModel],
         if dst.causality != "input":
             raise SystemFileError(f"{label}: {c.end} has causality {dst.causality!r}; a "
                                   "connection must end at an input")
-        if src.type != dst.type:
-            raise SystemFileError(f"{label}: type mismatch, {c.start} is {src.type} but "
-                                  f"{c.end} is {dst.type}")
-        if src.type != "Real":
-            raise SystemFileError(f"{label}: connections of type {src.type} are not supported "
-                                  "(Real only)")
+        if "clock" in (src.info.kind, dst.info.kind):
+            raise SystemFileError(f"{label}: Clock variables cannot be connected by this "
+                                  "master (no scheduled execution)")
+        if src.size != dst.size:
+            raise SystemFileError(f"{label}: {c.start} has {src.size} values (shape "
+                                  f"{src.shape}) but {c.end} has {dst.size} (shape {dst.shape})")
         key = (c.end_element, c.end_connector)
         if key in seen:
             prev = seen[key]
@@ -324,34 +419,44 @@ def _couplings(desc: SystemDescription, comps: dict[str, ComponentModel],
         if c.end_connector in comps[c.end_element].parameters:
             raise SystemFileError(f"input {c.end} is both connected (from {c.start}) and given "
                                   "a value in the parameter bindings")
-        out.append(Coupling(c.start_element, src, c.end_element, dst, c.factor, c.offset))
+        factor, offset, convert, note = _converter(c, src, dst, label,
+                                                   getattr(desc, "units", {}) or {})
+        out.append(Coupling(c.start_element, src, c.end_element, dst, factor, offset, convert,
+                            note))
     return tuple(out)
 
 
-def _check_inputs(comps: dict[str, ComponentModel], couplings, allow: bool) -> None:
-    if allow:
-        return
+def _unconnected(comps: dict[str, ComponentModel], couplings, strict: bool) -> list[str]:
     connected = {(c.dest, c.dest_var.name) for c in couplings}
+    out = []
     for comp in comps.values():
         for v in comp.variables.values():
             if v.causality == "input" and (comp.name, v.name) not in connected \
                     and v.name not in comp.parameters:
-                raise SystemFileError(
-                    f"input {comp.name}.{v.name} is not connected and has no value in the "
-                    "system file: connect it, or bind a value to it in the component's "
-                    "ssd:ParameterBindings (or load with allow_unconnected_inputs=True to keep "
-                    f"the FMU's start value {v.start!r})")
+                if strict:
+                    raise SystemFileError(
+                        f"input {comp.name}.{v.name} is not connected and has no value in "
+                        "the system file: connect it, or bind a value to it in the "
+                        "component's ssd:ParameterBindings (without strict checking it "
+                        f"keeps the FMU's start value {v.start!r})")
+                out.append(f"{comp.name}.{v.name}")
+    return out
 
 
-def load_system(path: str | os.PathLike, *, allow_unconnected_inputs: bool = False) -> System:
+def load_system(path: str | os.PathLike, *, strict: bool = False, interface=None) -> System:
     """Read and check a system: an ``.ssp`` archive, a folder with ``SystemStructure.ssd``,
     or an ``.ssd`` file (FMU sources relative to it).
 
     Parameters
     ----------
     path : path
-    allow_unconnected_inputs : bool
-        Accept inputs that are neither connected nor bound (they keep their start value).
+    strict : bool
+        Refuse inputs that are neither connected nor bound (default: they keep their start
+        value, with a warning).
+    interface : str or dict, optional
+        ``"CoSimulation"`` / ``"cs"`` or ``"ModelExchange"`` / ``"me"`` for every component,
+        or ``{component: interface}``; default: the SSP ``implementation`` attribute, then
+        co-simulation where the FMU has it.
 
     Returns
     -------
@@ -377,30 +482,58 @@ def load_system(path: str | os.PathLike, *, allow_unconnected_inputs: bool = Fal
                                       f"{reader.label if reader.archive else reader.local_path(spec.source)})")
             local = reader.extract(spec.source, root / "sources")
             md, unzipdir = _load_fmu(spec.name, spec.source, local, root / "unzipped", cache)
+            chosen = _choose_interface(spec.name, spec.source, md,
+                                       getattr(spec, "implementation", "any"), interface)
+            try:
+                variables = read_variables(md)
+            except SystemFileError as exc:
+                raise SystemFileError(f"{label}: {exc}") from None
             comp = ComponentModel(name=spec.name, fmu_path=local, unzipdir=unzipdir,
-                                  model_description=md, variables=_variables(md),
-                                  parameters={p.name: p for p in spec.parameters})
+                                  model_description=md, variables=variables,
+                                  parameters={p.name: p for p in spec.parameters},
+                                  fmi_version=int(md.fmiVersion.split(".")[0]),
+                                  interface=chosen)
             _check_connectors(comp, spec)
-            _check_parameters(comp)
+            comp.parameters.update({n: _Bound(comp.parameters[n], v) for n, v in
+                                    _check_parameters(comp).items()})
             comps[spec.name] = comp
         _check_once_per_process(comps)
         couplings = _couplings(desc, comps, specs)
-        _check_inputs(comps, couplings, allow_unconnected_inputs)
+        unconnected = _unconnected(comps, couplings, strict)
     except BaseException:
         reader.close()
         workdir.cleanup()
         raise
     reader.close()
-    return System(desc, comps, couplings, workdir)
+    notes = list(getattr(desc, "warnings", ()) or ())
+    if unconnected:
+        notes.append("inputs neither connected nor given a value keep their start values: "
+                     + ", ".join(unconnected))
+    return System(desc, comps, couplings, workdir, tuple(unconnected), tuple(notes))
+
+
+@dataclass(frozen=True)
+class _Bound:
+    """A parameter binding with its value checked against the FMU variable."""
+
+    spec: Any
+    value: Any
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def type(self) -> str:
+        return self.spec.type
 
 
 def _check_once_per_process(comps: dict[str, ComponentModel]) -> None:
     by_lib: dict[str, list[str]] = {}
     for c in comps.values():
-        if c.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess:
+        if c._interface.canBeInstantiatedOnlyOncePerProcess:
             by_lib.setdefault(c.unzipdir, []).append(c.name)
     for names in by_lib.values():
         if len(names) > 1:
             raise SystemFileError(f"components {', '.join(map(repr, names))} share an FMU that "
                                   "can be instantiated only once per process")
-
