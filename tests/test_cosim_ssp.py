@@ -117,7 +117,7 @@ def test_archive_without_ssd(tmp_path):
     ('<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/'
      'SystemStructureDescription" version="1.0" name="x"><ssd:System name="s"><ssd:Elements>'
      '<ssd:System name="inner"/></ssd:Elements></ssd:System>'
-     '</ssd:SystemStructureDescription>', "'inner' is an ssd:System, which is not supported"),
+     '</ssd:SystemStructureDescription>', "the system has no components"),   # an empty sub-system
 ])
 def test_malformed_ssd(text, match):
     with pytest.raises(SystemFileError, match=match):
