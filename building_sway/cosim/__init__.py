@@ -5,7 +5,10 @@ recording, ensembles over seeds, and the standard building-sway system.
 Modules (one concept each; the package exports the names below, ensembles are
 :mod:`.ensemble`):
 
-``ssp``            SSP 1.0 ``SystemStructure.ssd`` and ``.ssp`` archives: parse and write
+``ssp``            SSP 1.0 ``SystemStructure.ssd`` and ``.ssp`` archives: the API (data model
+                   ``ssp_model``, reading ``ssp_parse``, nested systems ``ssp_flatten``,
+                   writing ``ssp_write``)
+``units``          SSP/FMI units (``ssc:BaseUnit``) and conversions between them
 ``system``         a system checked against its FMUs (:func:`load_system`)
 ``graph``          connection graph: Gauss-Seidel order, cycles
 ``slave``          one FMU instance through fmpy's ``FMU2Slave``, status handling
