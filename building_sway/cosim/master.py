@@ -87,7 +87,8 @@ from .coupling import Coupler
 from .extrapolation import run_global_error_control
 from .recorder import Recorder
 from .fmi2 import claim_logger
-from .slave import Slave, open_slave
+from .adapters import open_slave
+from .slave import Slave
 from .stepping import check_divergence, run_error_control, run_fixed
 from .variables import check_value, element_names
 from .system import System, load_system

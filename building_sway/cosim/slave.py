@@ -4,8 +4,8 @@ The master talks to every component through the interface of :class:`Slave`, wha
 FMU is: an FMI 2.0 co-simulation FMU (:class:`~building_sway.cosim.fmi2.FMI2Slave`), an
 FMI 3.0 one (:class:`~building_sway.cosim.fmi3.FMI3Slave`), or a model-exchange FMU of
 either version stepped by an integrator inside the master
-(:class:`~building_sway.cosim.model_exchange.ModelExchangeSlave`). :func:`open_slave`
-picks the adapter of a component.
+(:class:`~building_sway.cosim.model_exchange.ModelExchangeSlave`).
+:func:`building_sway.cosim.adapters.open_slave` picks the adapter of a component.
 
 The interface
 -------------
@@ -33,10 +33,9 @@ from __future__ import annotations
 import logging
 from collections import deque
 
-from ..errors import FMIStatusError, FMUError
+from ..errors import FMIStatusError
 
-__all__ = ["STATUS_NAMES", "TERMINATED", "LOGGER_NAME", "Slave", "open_slave",
-           "status_name"]
+__all__ = ["STATUS_NAMES", "TERMINATED", "LOGGER_NAME", "Slave", "status_name"]
 
 #: fmi2Status / fmi3Status code -> name suffix.
 STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
@@ -218,23 +217,3 @@ class Slave:
 
     def free(self) -> None:
         raise NotImplementedError
-
-
-def open_slave(component, options=None) -> Slave:
-    """The adapter of ``component`` (by its FMI version and the interface the system chose
-    for it), instantiated. ``options``: the master's configuration (integrator settings of
-    model-exchange components)."""
-    if component.interface == "ModelExchange":
-        from .model_exchange import ModelExchangeSlave
-
-        return ModelExchangeSlave(component, options)
-    if component.fmi_version == 2:
-        from .fmi2 import FMI2Slave
-
-        return FMI2Slave(component)
-    if component.fmi_version == 3:
-        from .fmi3 import FMI3Slave
-
-        return FMI3Slave(component)
-    raise FMUError(f"component {component.name!r}: FMI {component.fmi_version} is not "
-                   "supported")

@@ -109,13 +109,15 @@ class ComponentSpec:
     """An ``ssd:Component``: its name (a path ``"sub.comp"`` inside sub-systems), FMU
     ``source`` (relative to the ``.ssd``), declared connectors and bound parameter
     values (after the binding priorities of SSP 1.0: later bindings over earlier ones,
-    a system's bindings over its elements')."""
+    a system's bindings over its elements'); ``implementation`` is the FMI interface asked
+    for: ``"any"`` (the default of SSP), ``"CoSimulation"`` or ``"ModelExchange"``."""
 
     name: str
     source: str
     type: str = FMU_TYPE
     connectors: tuple[ConnectorSpec, ...] = ()
     parameters: tuple[ParameterValue, ...] = ()
+    implementation: str = "any"
 
 
 # --- transformations -------------------------------------------------------------------------

@@ -333,16 +333,16 @@ class _Reader:
             raise SystemFileError(f"{label} has type {ctype!r}; only FMUs ({FMU_TYPE}) "
                                   "are supported")
         impl = el.get("implementation", "any")
-        if impl not in ("any", "CoSimulation"):
+        if impl not in ("any", "CoSimulation", "ModelExchange"):
             raise SystemFileError(f"{label} asks for implementation {impl!r}; this master "
-                                  "runs co-simulation FMUs only")
+                                  "runs FMUs through co-simulation or model exchange")
         self.unknown(el, label, (_q("ssd", "Connectors"), _q("ssd", "ParameterBindings")))
         merged: dict[str, ParameterValue] = {}
         for values in self.bindings(el, label):   # later bindings win (SSP 1.0)
             merged.update((v.name, v) for v in values)
         return ComponentSpec(name=prefix + name, source=source, type=ctype,
                              connectors=tuple(self.connectors(el, label, system=False)),
-                             parameters=tuple(merged.values()))
+                             parameters=tuple(merged.values()), implementation=impl)
 
     def system(self, el, parent: RawSystem | None) -> RawSystem:
         if parent is None:

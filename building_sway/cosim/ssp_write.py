@@ -154,7 +154,9 @@ def ssd_xml(desc: SystemDescription) -> bytes:
     elements = S(system, _q("ssd", "Elements"))
     for comp in desc.components:
         el = S(elements, _q("ssd", "Component"), name=comp.name, type=comp.type,
-               source=comp.source, implementation="CoSimulation")
+               source=comp.source)
+        if comp.implementation != "any":
+            el.set("implementation", comp.implementation)
         _connectors(el, comp.connectors)
         _parameters(el, comp.name, comp.parameters)
     if desc.connections or desc.system_connections:

@@ -47,6 +47,7 @@ from typing import Any, Callable
 from ..errors import ParameterError, SystemFileError
 from .graph import feedthrough_loops, gauss_seidel_order
 from .ssp import ConnectionSpec, SystemDescription, read_ssd
+from .transforms import connection_map
 from .variables import Variable, check_value, element_names, parse_value, read_variables
 
 __all__ = ["ComponentModel", "Coupling", "System", "load_system", "INTERFACES"]
@@ -351,8 +352,11 @@ def _check_connectors(comp: ComponentModel, spec) -> None:
                                   f"FMU variable is {var.type}")
 
 
-def _check_parameters(comp: ComponentModel) -> dict:
-    """The bound values, checked and in the variables' Python form."""
+def _check_parameters(comp: ComponentModel, units) -> dict:
+    """The bound values, checked and in the variables' Python form (a Real given in
+    another unit than the variable's converted, SSP 1.0)."""
+    from .units import conversion
+
     values = {}
     for p in comp.parameters.values():
         what = f"parameter value {comp.name}.{p.name}"
@@ -365,18 +369,17 @@ def _check_parameters(comp: ComponentModel) -> dict:
         if var.info.kind not in _SSP_KINDS.get(p.type, ()) and p.type != var.type:
             raise SystemFileError(f"{what} is given as {p.type}, but the FMU variable is "
                                   f"{var.type}")
+        value = p.value
+        if var.info.kind == "float" and getattr(p, "unit", None) and var.unit \
+                and p.unit != var.unit and not isinstance(value, bool):
+            f, o = conversion(p.unit, var.unit, units, what=what)
+            value = (tuple(float(v) * f + o for v in value) if isinstance(value, tuple)
+                     else float(value) * f + o)
         try:
-            values[p.name] = check_value(var, p.value, f"{comp.name}.{p.name}")
+            values[p.name] = check_value(var, value, f"{comp.name}.{p.name}")
         except ParameterError as exc:
             raise SystemFileError(str(exc)) from None
     return values
-
-
-def _converter(c: ConnectionSpec, src: Variable, dst: Variable, label: str, units):
-    """(factor, offset, convert, note) of a connection, or SystemFileError."""
-    from . import transforms
-
-    return transforms.connection_map(c, src, dst, label, units)
 
 
 def _couplings(desc: SystemDescription, comps: dict[str, ComponentModel],
@@ -419,11 +422,20 @@ def _couplings(desc: SystemDescription, comps: dict[str, ComponentModel],
         if c.end_connector in comps[c.end_element].parameters:
             raise SystemFileError(f"input {c.end} is both connected (from {c.start}) and given "
                                   "a value in the parameter bindings")
-        factor, offset, convert, note = _converter(c, src, dst, label,
-                                                   getattr(desc, "units", {}) or {})
+        factor, offset, convert, note = connection_map(
+            c, src, dst, label, desc.units, _unit(specs[c.start_element], c.start_connector),
+            _unit(specs[c.end_element], c.end_connector))
         out.append(Coupling(c.start_element, src, c.end_element, dst, factor, offset, convert,
                             note))
     return tuple(out)
+
+
+def _unit(spec, connector: str) -> str | None:
+    """The unit declared on a component's connector (None: not declared)."""
+    for c in spec.connectors:
+        if c.name == connector:
+            return c.unit
+    return None
 
 
 def _unconnected(comps: dict[str, ComponentModel], couplings, strict: bool) -> list[str]:
@@ -495,7 +507,7 @@ def load_system(path: str | os.PathLike, *, strict: bool = False, interface=None
                                   interface=chosen)
             _check_connectors(comp, spec)
             comp.parameters.update({n: _Bound(comp.parameters[n], v) for n, v in
-                                    _check_parameters(comp).items()})
+                                    _check_parameters(comp, desc.units).items()})
             comps[spec.name] = comp
         _check_once_per_process(comps)
         couplings = _couplings(desc, comps, specs)

@@ -23,72 +23,47 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import FMUError, SystemFileError
+from ..errors import SystemFileError
 
 __all__ = ["connection_map"]
 
 
-def _linear(c) -> tuple[float, float] | None:
-    tr = getattr(c, "transformation", None)
-    if tr is not None and type(tr).__name__.startswith("Linear"):
-        return float(tr.factor), float(tr.offset)
-    f, o = float(getattr(c, "factor", 1.0)), float(getattr(c, "offset", 0.0))
-    return (f, o) if (f, o) != (1.0, 0.0) or tr is not None else None
-
-
-def _mapping(c):
-    tr = getattr(c, "transformation", None)
-    if tr is None or type(tr).__name__.startswith("Linear"):
-        return None, None
-    return type(tr).__name__, dict(getattr(tr, "mapping", None) or getattr(tr, "map", {}))
-
-
-def _unit_map(src, dst, c, label, units) -> tuple[float, float] | None:
-    if getattr(c, "suppress_unit_conversion", False):
-        return None
-    su, du = getattr(c, "start_unit", None) or src.unit, getattr(c, "end_unit", None) or dst.unit
-    if not su or not du or su == du:
-        return None
-    try:
-        from .units import conversion
-    except ImportError:  # pragma: no cover - the units module comes with SSP units
-        return None
-    return conversion(su, du, units, what=label)
-
-
-def connection_map(c, src, dst, label: str, units) -> tuple[float, float, object, str]:
-    """``(factor, offset, convert, note)`` of the connection ``c`` from ``src`` to ``dst``
+def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=None
+                   ) -> tuple[float, float, object, str]:
+    """``(factor, offset, convert, note)`` of the connection ``c``
+    (:class:`~building_sway.cosim.ssp.ConnectionSpec`) from ``src`` to ``dst``
     (:class:`~building_sway.cosim.variables.Variable`); ``convert(value) -> value`` is None
-    when the value passes unchanged. Raises ``SystemFileError`` naming the connection when
-    the types do not fit."""
+    when the value passes unchanged. ``start_unit`` / ``end_unit``: the connectors'
+    declared units (default: the variables'). Raises ``SystemFileError`` naming the
+    connection when the types do not fit."""
+    from .ssp import LinearTransformation
+
     sk, dk = src.info.kind, dst.info.kind
-    lin = _linear(c)
-    kind, mapping = _mapping(c)
-    unit = _unit_map(src, dst, c, label, units) if sk == dk == "float" else None
+    tr = c.transformation
+    linear = tr is None or isinstance(tr, LinearTransformation)
+    kind = type(tr).__name__ if tr is not None else ""
     if sk == "float" or dk == "float":
         if sk != dk:
             raise SystemFileError(f"{label}: type mismatch, {c.start} is {src.type} but "
                                   f"{c.end} is {dst.type} (SSP converts floating-point values "
                                   "to floating-point values only)")
-        if mapping is not None:
+        if not linear:
             raise SystemFileError(f"{label}: ssc:{kind} does not apply to {src.type} values")
-        if src.value_type != dst.value_type and lin is None and unit is None:
+        su, du = start_unit or src.unit, end_unit or dst.unit
+        f, o = c.linear_map(su, du, units)
+        if src.value_type != dst.value_type and tr is None and (f, o) == (1.0, 0.0):
             raise SystemFileError(f"{label}: type mismatch, {c.start} is {src.type} but "
                                   f"{c.end} is {dst.type}; an ssc:LinearTransformation on the "
                                   "connection makes the conversion explicit")
-        f, o = lin or (1.0, 0.0)
-        if unit is not None:  # x [src unit] -> f x + o [src unit] -> (..) * uf + uo [dst]
-            f, o = f * unit[0], o * unit[0] + unit[1]
-        note = ""
-        if unit is not None:
-            note = f"unit {src.unit} -> {dst.unit}"
+        note = f"unit {su} -> {du}" if su and du and su != du and \
+            not c.suppress_unit_conversion else ""
         if (f, o) == (1.0, 0.0):
             return 1.0, 0.0, None, note
         return f, o, (lambda x, f=f, o=o: _affine(x, f, o)), note
-    if lin is not None:
+    if tr is not None and linear:
         raise SystemFileError(f"{label}: ssc:LinearTransformation applies to floating-point "
                               f"values, not to {src.type} -> {dst.type}")
-    if mapping is None:
+    if tr is None:
         same = src.value_type == dst.value_type
         if same and sk == "enum" and src.items != dst.items:
             same = False
@@ -98,29 +73,29 @@ def connection_map(c, src, dst, label: str, units) -> tuple[float, float, object
                                   "connect variables of one type or give the connection an "
                                   "SSP mapping transformation")
         return 1.0, 0.0, None, ""
-    wanted = {"BooleanMappingTransformation": ("bool", "bool"),
-              "IntegerMappingTransformation": ("int", "int"),
-              "EnumerationMappingTransformation": ("enum", "enum")}.get(kind)
-    if wanted is None or (sk, dk) != wanted:
+    fits = {"BooleanMappingTransformation": (("bool", "bool"),),
+            "IntegerMappingTransformation": (("int", "int"), ("enum", "enum")),
+            "EnumerationMappingTransformation": (("enum", "enum"),)}.get(kind, ())
+    if (sk, dk) not in fits:
         raise SystemFileError(f"{label}: ssc:{kind} does not map {src.type} to {dst.type}")
-    if sk == "enum":
-        try:
-            table = {src.items[a]: dst.items[b] for a, b in mapping.items()}
+    if kind == "EnumerationMappingTransformation":
+        try:  # item names -> values of the two enumerations
+            table = {src.items[a]: dst.items[b] for a, b in tr.entries}
         except KeyError as exc:
             raise SystemFileError(f"{label}: ssc:{kind} names item {exc.args[0]!r}, which "
                                   f"enumeration {src.declared_type!r} or "
                                   f"{dst.declared_type!r} does not have") from None
     else:
-        table = {(bool(a) if sk == "bool" else int(a)): (bool(b) if sk == "bool" else int(b))
-                 for a, b in mapping.items()}
-    same = src.value_type == dst.value_type
+        table = dict(tr.entries)
+    if sk == "enum":  # unmapped values pass unchanged (SSP): only if the target has them
+        unmapped = set(src.items.values()) - set(table)
+        missing = sorted(v for v in unmapped if v not in set(dst.items.values()))
+        if missing and dst.items:
+            raise SystemFileError(f"{label}: enumeration values {missing} of {c.start} are "
+                                  f"not mapped by the ssc:{kind} and {c.end} has no such items")
 
     def convert(x, table=table):
-        if x in table:
-            return table[x]
-        if same:
-            return x
-        raise FMUError(f"{label}: value {x!r} is not in the ssc:{kind} of the connection")
+        return table.get(x, x)
 
     return 1.0, 0.0, convert, f"ssc:{kind}"
 
