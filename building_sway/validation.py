@@ -49,8 +49,11 @@ def is_real(value) -> bool:
 
 
 def _interval(lo, hi, lo_closed: bool, hi_closed: bool) -> str:
-    left = "(-inf" if lo is None else ("[" if lo_closed else "(") + f"{lo:g}"
-    right = "inf)" if hi is None else f"{hi:g}" + ("]" if hi_closed else ")")
+    def text(x):
+        return str(x) if isinstance(x, (int, np.integer)) else f"{x:g}"
+
+    left = "(-inf" if lo is None else ("[" if lo_closed else "(") + text(lo)
+    right = "inf)" if hi is None else text(hi) + ("]" if hi_closed else ")")
     return f"{left}, {right}"
 
 
