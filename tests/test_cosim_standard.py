@@ -270,3 +270,28 @@ def test_failing_fmu_inside_the_standard_system(harmonic_ssp):
     assert "the state became non-finite" in bad.message
     assert len(bad.times) == 1 and bad.t_reached == 0.0
     assert good.success and len(good.times) == 21
+
+
+@pytest.mark.slow
+def test_gauss_seidel_is_second_order_and_as_accurate_as_jacobi(harmonic_ssp, harmonic_run):
+    """Gauss-Seidel steps the building first, so the car gets v0, v0', v0'', v0''' at the
+    end of its step; the master re-expands that Taylor data about the start of the car's
+    step (CableCar declares the four inputs as a derivative chain). Measured against the
+    in-process solver on q1, 0-60 s through the resonance: the error at 0.01 s is no larger
+    than Jacobi's, and halving the step divides it by 4 (order 2, within 0.15)."""
+    params = Parameters().replace(car_mass=550.0)
+    times = np.arange(round(T_END / 0.02) + 1) * 0.02
+    ref = solve_deterministic(params, times=times, rtol=1e-11, atol=1e-13)
+    assert ref.success, ref.message
+    errors = {}
+    with load_system(harmonic_ssp) as system:
+        for h in (0.02, 0.01):
+            every = round(0.02 / h)
+            res = run_cosim(system, MasterConfig(step=h, t_end=T_END, record=("car.q1",),
+                                                 record_every=every, algorithm="gauss-seidel"))
+            assert res.success, res.message
+            errors[h] = float(np.max(np.abs(res.value("car.q1") - ref.value("q1"))))
+    jacobi = float(np.max(np.abs(harmonic_run.value("car.q1")[::2] - ref.value("q1"))))
+    assert errors[0.01] <= jacobi, (errors, jacobi)
+    order = np.log2(errors[0.02] / errors[0.01])
+    assert abs(order - 2.0) < 0.15, (errors, order)
