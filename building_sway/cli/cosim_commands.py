@@ -10,9 +10,12 @@
     Build the FMUs and write the standard system (building -> car) as an SSP archive.
 ``cosim SYSTEM.ssp [--step S] [--t-end S] [--algorithm jacobi|gauss-seidel]
 [--error-control TOL [--error-estimate local|global] [--error-order P]] [--record C.V ...]
-[--record-every K] [--set C.V=VALUE] --output FILE.csv``
-    Run any SSP system of FMI 2.0 co-simulation FMUs; CSV columns ``time`` and
-    ``<component>.<variable>`` for every recorded output.
+[--record-every K] [--set C.V=VALUE] [--strict] [--interface auto|cs|me] [--integrator I
+[--integrator-rtol R] [--integrator-step S]] --output FILE.csv``
+    Run any SSP system of FMI 2.0 and 3.0 FMUs (co-simulation, or model exchange through
+    the master's integrator); CSV columns ``time`` and ``<component>.<variable>`` for every
+    recorded output of any type. An FMU asking to end the simulation ends the run there
+    (exit code 0, the message names it).
 ``cosim-ensemble SYSTEM.ssp --samples N [--seed K] [--workers K | --scheduler ADDRESS]
 [--results DIR | --resume DIR] ... --output FILE.csv``
     Statistics over seeds (the Monte Carlo statistics CSV: ``time``, ``mean_<s>``, ...).
@@ -91,7 +94,26 @@ def add_commands(subparsers) -> None:
                         "zero-order hold; 2 for the standard system, whose car takes the "
                         "jerk)")
     p.add_argument("--record", metavar="C.V", action="append",
-                   help="output to record, e.g. car.q1 (repeatable; default: all outputs)")
+                   help="output to record, e.g. car.q1 (repeatable; default: every output "
+                        "of every type)")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse inputs that are neither connected nor given a value (by "
+                        "default they keep their start values, with a warning)")
+    p.add_argument("--interface", choices=("auto", "cs", "me"), default="auto",
+                   help="run every FMU through co-simulation (cs) or model exchange (me, "
+                        "stepped by the master's integrator); default: the SSP's "
+                        "implementation, else co-simulation where the FMU has it")
+    g = p.add_argument_group("integrator of model-exchange FMUs")
+    g.add_argument("--integrator", default="cvode", metavar="NAME",
+                   help="cvode (fmpy's CVODE, BDF), euler (fixed step, --integrator-step) "
+                        "or a scipy solve_ivp method: RK45, RK23, DOP853, Radau, BDF, LSODA "
+                        "(default cvode)")
+    g.add_argument("--integrator-rtol", type=float, default=1e-6, metavar="R",
+                   help="relative tolerance (default 1e-6)")
+    g.add_argument("--integrator-atol", type=float, metavar="A",
+                   help="absolute tolerance (default rtol times the states' nominal values)")
+    g.add_argument("--integrator-step", type=float, metavar="S",
+                   help="Euler step, or the largest step of the others [s]")
     p.add_argument("--output", required=True, metavar="FILE.csv")
     p.set_defaults(func=_cmd_cosim)
 
@@ -163,10 +185,14 @@ def _cmd_cosim(args) -> int:
     from ..cosim.master import Master
     from ..cosim.system import load_system
 
-    with load_system(args.system) as system:
+    interface = {"auto": None, "cs": "CoSimulation", "me": "ModelExchange"}[args.interface]
+    with load_system(args.system, strict=args.strict, interface=interface) as system:
         cfg = _master_config(args, system, error_control=args.error_control,
                              error_estimate=args.error_estimate, error_order=args.error_order,
-                             record=tuple(args.record) if args.record else None)
+                             record=tuple(args.record) if args.record else None,
+                             integrator=args.integrator, integrator_rtol=args.integrator_rtol,
+                             integrator_atol=args.integrator_atol,
+                             integrator_step=args.integrator_step)
         overrides = _overrides(system, args.set)
         with Master(system, cfg) as master:
             res = master.run(overrides)
