@@ -13,7 +13,7 @@ import pytest
 from building_sway.cli import main
 from building_sway.cosim.builder import SystemBuilder
 from building_sway.cosim.master import MasterConfig, run_cosim
-from building_sway.cosim.ssp import ConnectionSpec, ConnectorSpec
+from building_sway.cosim.ssp import ConnectorSpec
 from building_sway.cosim.system import load_system
 from building_sway.errors import ParameterError, SystemFileError
 
@@ -144,3 +144,37 @@ def test_bad_input_is_one_line_naming_component_and_variable(tmp_path, capsys):
                  "--set", "f.Int8_input=300", "--output", str(tmp_path / "s.csv")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "f.Int8_input = 300 is invalid" in err
+
+
+def test_error_control_names_an_fmu_stepping_on_its_own_grid(tmp_path):
+    """VanDerPol -> Feedthrough -> Feedthrough: VanDerPol integrates with its own fixed step
+    of 0.01 s, so below it the coupling error stops falling with h. Global error control
+    stops after its second attempt naming VanDerPol (the Feedthroughs only follow it),
+    instead of halving h to the smallest step (the run the issue measured took 2.2 million
+    FMU steps)."""
+    b = SystemBuilder("chain")
+    b.add("vdp", fmu(3, "VanDerPol"))
+    b.add("ft1", fmu(3, "Feedthrough"))
+    b.add("ft2", fmu(3, "Feedthrough"))
+    b.connect("vdp.x0", "ft1.Float64_continuous_input")
+    b.connect("ft1.Float64_continuous_output", "ft2.Float64_continuous_input")
+    with load_system(b.write(tmp_path / "chain.ssp")) as system:
+        res = run_cosim(system, MasterConfig(step=0.1, t_end=2.0, error_control=1e-4,
+                                             error_estimate="global",
+                                             record=("ft2.Float64_continuous_output",)))
+    assert not res.success and res.n_fmu_steps < 20_000
+    assert "component 'vdp': its outputs moved in only" in res.message
+    assert "internal step of about 0.01 s" in res.message
+    assert "fixedInternalStepSize = 0.01 s" in res.message
+    assert "'ft1', 'ft2' follow it" in res.message
+
+
+def test_error_control_on_a_single_fmu_says_what_it_cannot_see(tmp_path):
+    b = SystemBuilder("one")
+    b.add("m", fmu(2, "Dahlquist"))
+    with load_system(b.write(tmp_path / "one.ssp")) as system:
+        res = run_cosim(system, MasterConfig(step=0.1, t_end=1.0, error_control=1e-6,
+                                             error_estimate="global"))
+    assert res.success
+    assert any("estimates the coupling error only" in w and "no connections" in w
+               for w in res.warnings)

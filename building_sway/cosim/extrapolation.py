@@ -62,6 +62,7 @@ import numpy as np
 
 from ..errors import AttemptFailed, RunStopped
 from .coupling import Coupler
+from .diagnostics import GridWatch, grid_message
 from .recorder import Recorder
 from .slave import status_name
 from .stepping import _fail, check_divergence, check_terminated, progress_bar, squared_limit
@@ -111,6 +112,10 @@ def run_global_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: d
                 record = {"step_s": m * tick, "max_error_over_tolerance": worst,
                           "order_ratio": ratio}
                 attempts.append(record)
+                frozen = stats.get("grid") or []
+                if frozen and (worst > 1.0 or spread > 0.5):
+                    raise RunStopped(grid_message(frozen, m * tick, cfg, worst),
+                                     recorder.last_time)
                 if spread > 0.5 and not (ratio > 0 and abs(math.log2(ratio) - p) <= ORDER_BAND):
                     p_hat = math.log2(ratio) if ratio > 0 else -math.inf
                     record["why"] = (f"max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}, not "
@@ -167,7 +172,8 @@ def _check_order(mismatches: list, p: int, ratio: float, t_last: float) -> None:
                "does not apply; use the local error control or fixed steps"
     else:
         hint = ("the results do not converge as the communication step shrinks (an FMU "
-                "drawing random numbers per step?)")
+                "drawing random numbers per step, or one whose outputs do not depend "
+                "smoothly on the step?)")
     raise RunStopped(f"global error control: the error does not behave as h^{p} (error_order = "
                f"{p}): max|y_2h - y_4h| / max|y_h - y_2h| = {ratio:.4g}; measured orders "
                f"{orders}; {hint} (or the tolerance is at the round-off level of the "
@@ -218,6 +224,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
     est_max = np.zeros(y.size)  # largest estimate since the last recorded row
     worst = max01 = max12 = 0.0
     agree = math.inf  # max |y_h - y_2h| / max |y_h| at the last complete period
+    grid = GridWatch(coupler)
     bar = progress_bar(cfg.progress, total // period)
     try:
         for n in range(0, total, period):
@@ -247,6 +254,8 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                         except RunStopped as stop:
                             diverged[level] = stop
                             break
+                    if level == 0:
+                        grid.stepped(y)
                     if level < 2 and j == (1 >> level):  # at n + 2m
                         mids[level] = y
                 ends[level] = y
@@ -290,6 +299,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
         starts = t0 + np.arange(0, total, m) * tick
         stats["history"] = np.column_stack([starts, np.full(starts.size, m * tick)])
         ratio = max12 / max01 if max01 > 0 else 0.0
+        stats["grid"] = grid.report(m * tick)
         return worst, (max01, ratio)
     finally:
         for s in states:

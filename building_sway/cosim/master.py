@@ -456,6 +456,10 @@ class Master:
         coupler = recorder = None
         stats = dict(n_steps=0, n_rejected=0, n_fmu_steps=0, min_step=math.inf, history=[])
         notes: list[str] = list(self.system.warnings)
+        if cfg.error_control is not None and not self.system.couplings:
+            notes.append("error control estimates the coupling error only; this system has "
+                         "no connections, so its estimate is zero and says nothing about the "
+                         "FMUs' own (internal integration) error")
         if cfg.algorithm == "gauss-seidel":
             for cycle in self.system.cycles:
                 first = [n for n in self.order if n in cycle][0]

@@ -16,6 +16,7 @@ import sys
 import numpy as np
 
 from .coupling import Coupler
+from .diagnostics import GridWatch, grid_message
 from .recorder import Recorder
 from .slave import status_name
 from ..errors import FMIStatusError, RunStopped, SimulationTerminated
@@ -175,6 +176,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
     bar = progress_bar(cfg.progress, cfg.n_steps)
     n, m, grow = 0, big, False
     rejected = None  # (tick, step in ticks, err) of the last rejection
+    grid = GridWatch(coupler)
     history = stats["history"]
     try:
         while n < total:
@@ -182,9 +184,12 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                 m *= 2
             grow = False
             if m < 2:
+                frozen = grid.report(tick)
+                why = ("; " + grid_message(frozen, tick, cfg, math.inf, "local error control")
+                       if frozen else "")
                 raise RunStopped(f"error control: the step cannot be halved below {tick:.3g} s "
-                           f"(max_halvings = {levels}) at t = {t0 + n * tick:.9g} s",
-                           t0 + n * tick)
+                                 f"(max_halvings = {levels}) at t = {t0 + n * tick:.9g} s"
+                                 f"{why}", t0 + n * tick)
             t = t0 + n * tick
             tm = t0 + (n + m // 2) * tick
             t1 = t0 + (n + m) * tick
@@ -221,6 +226,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                         growth[m] = (g, stats["n_steps"])
                     n += m
                     stats["n_steps"] += 1
+                    grid.stepped(y)
                     history.append((t, t1 - t))
                     stats["min_step"] = min(stats["min_step"], t1 - t)
                     g, since = growth.get(m, (assumed, stats["n_steps"]))
