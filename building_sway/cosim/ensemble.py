@@ -61,8 +61,8 @@ class EnsembleConfig:
     labels : mapping or None
         Statistics label -> recorded output ``"<component>.<variable>"``; default: for a
         system with components ``building`` and ``car`` the Monte Carlo state labels
-        (:func:`~building_sway.cosim.standard.standard_labels`), otherwise every Real output
-        under its own name.
+        (:func:`~building_sway.cosim.standard.standard_labels`), otherwise every numeric
+        output (floats, integers, booleans, enumerations) under its own name.
     block_size : int
         Samples per block (fixes the reduction tree).
     n_workers : int or None
@@ -117,7 +117,9 @@ def _labels(system, config: EnsembleConfig) -> dict[str, str]:
         known = set(system.output_names())
         if all(v in known for v in labels.values()):
             return labels
-    return {name: name for name in system.output_names()}
+    numeric = ("float", "int", "bool", "enum")
+    return {name: name for name in system.output_names()
+            if system.resolve_output(name)[1].info.kind in numeric}
 
 
 def _check_seed_parameter(system, name: str) -> None:
