@@ -1,13 +1,19 @@
-"""The co-simulation master: life cycle, step control and status handling (FMI 2.0 on fmpy).
+"""The co-simulation master: life cycle, step control and status handling (fmpy; FMI 2.0
+and 3.0, co-simulation and model exchange, through the slave interface of
+:mod:`building_sway.cosim.slave`).
 
-Life cycle of a run (:meth:`Master.run`; FMI 2.0 section 4.2.4)
--------------------------------------------------------------------
-instantiate (once per :class:`Master`; ``fmi2Reset`` before every later run) -> parameter
-and start values (the system file's bindings, then the run's overrides) -> setupExperiment
-(t_start, t_end) -> enterInitializationMode -> input propagation (as many rounds of "set
-inputs from the sources' outputs, read outputs" in Gauss-Seidel order as there are
-components, as libcosim does) -> exitInitializationMode -> outputs at t_start recorded ->
-steps -> terminate. :meth:`Master.close` frees the instances.
+Life cycle of a run (:meth:`Master.run`; FMI 2.0 section 4.2.4, FMI 3.0 section 4.2)
+------------------------------------------------------------------------------------
+instantiate (once per :class:`Master`; reset before every later run) -> parameter and
+start values (the system file's bindings, then the run's overrides) -> setupExperiment
+(FMI 2.0; FMI 3.0 passes t_start and t_end on entering initialization) ->
+enterInitializationMode -> input propagation (as many rounds of "set inputs from the
+sources' outputs, read outputs" in Gauss-Seidel order as there are components, as
+libcosim does) -> exitInitializationMode -> outputs at t_start recorded -> steps ->
+terminate. :meth:`Master.close` frees the instances. An FMU asking to end the simulation
+(FMI 2.0: ``fmi2Discard`` with ``fmi2Terminated``; FMI 3.0: ``terminateSimulation``) ends
+the run at its time, successfully: every component finishes that step, the outputs are
+recorded there and the message names the component.
 
 Step control
 ------------
@@ -60,10 +66,10 @@ otherwise.
 
 Status handling
 ---------------
-fmi2Warning: logged (channel ``building_sway.cosim``) and listed in
-``CosimResult.warnings``; the run goes on. fmi2Discard of a step: retried as above where
-rollback is on, otherwise the run stops. fmi2Error, fmi2Fatal (and a discard that cannot be
-retried): the run stops; the result has ``success=False`` and a message naming the
+A warning: logged (channel ``building_sway.cosim``) and listed in
+``CosimResult.warnings``; the run goes on. A discarded step (not a termination request):
+retried as above where rollback is on, otherwise the run stops. Error, Fatal (and a
+discard that cannot be retried): the run stops; the result has ``success=False`` and a message naming the
 component, the function, the time and the FMU's log; nothing is recorded past the last
 completed communication point. fmi2Pending (asynchronous steps, which this master does not
 use) counts as a failure. Divergence -- an output that is non-finite or whose magnitude
@@ -151,6 +157,16 @@ class MasterConfig:
     progress : bool or None
         tqdm progress bar: True/False, or None for "when stderr is a terminal and the run
         has more than 2000 steps".
+    integrator : str
+        Integrator of model-exchange components (:data:`INTEGRATORS`): ``"cvode"``
+        (fmpy's CVODE, BDF; default), ``"euler"`` (fixed step ``integrator_step``) or a
+        ``scipy.integrate.solve_ivp`` method.
+    integrator_rtol : float
+        Its relative tolerance (default 1e-6).
+    integrator_atol : float or None
+        Its absolute tolerance (default: rtol times the states' nominal values).
+    integrator_step : float or None
+        The Euler step [s], or the largest step of the other integrators.
     """
 
     step: float
