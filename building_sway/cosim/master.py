@@ -85,6 +85,7 @@ from ..results import TrajectoryResult
 from ..validation import choice, integer, non_negative, positive, range_error, real
 from .coupling import Coupler
 from .extrapolation import run_global_error_control
+from .integrators import INTEGRATORS
 from .recorder import Recorder
 from .fmi2 import claim_logger
 from .slave import Slave, open_slave
@@ -98,9 +99,6 @@ __all__ = ["ALGORITHMS", "ERROR_ESTIMATES", "MasterConfig", "CosimResult", "Mast
 ALGORITHMS = ("jacobi", "gauss-seidel")
 #: What error control bounds: the error each step adds, or the error of the result.
 ERROR_ESTIMATES = ("local", "global")
-#: Integrators of model-exchange components: fmpy's CVode (BDF), fixed-step forward Euler,
-#: or a method of scipy's solve_ivp.
-INTEGRATORS = ("cvode", "euler", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 @dataclass(frozen=True)
@@ -150,6 +148,17 @@ class MasterConfig:
     progress : bool or None
         tqdm progress bar: True/False, or None for "when stderr is a terminal and the run
         has more than 2000 steps".
+    integrator : str
+        How model-exchange components are integrated, one of
+        :data:`~building_sway.cosim.integrators.INTEGRATORS` (default ``"cvode"``).
+    integrator_rtol : float
+        Their relative tolerance [-] (default 1e-6).
+    integrator_atol : float or None
+        Their absolute tolerance (units of the states); None: ``integrator_rtol`` times
+        the states' nominal values.
+    integrator_step : float or None
+        The Euler step [s] (required by ``"euler"``); the largest internal step [s] of the
+        other integrators.
     """
 
     step: float
