@@ -41,7 +41,8 @@ import numpy as np
 import pytest
 
 from building_sway.cosim.master import MasterConfig, run_cosim
-from building_sway.cosim.slave import TERMINATED, open_slave
+from building_sway.cosim.adapters import open_slave
+from building_sway.cosim.slave import TERMINATED
 from building_sway.cosim.ssp import ComponentSpec, ConnectionSpec, SystemDescription, write_ssp
 from building_sway.cosim.system import load_system
 from building_sway.errors import FMUError, ParameterError, SystemFileError
