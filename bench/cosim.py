@@ -175,7 +175,7 @@ def _call_floor(system, n: int) -> float:
     """Seconds for n macro steps of the bare FMI calls of the standard system through fmpy's
     ctypes functions (building: doStep, getReal 4; car: setReal 4, doStep, getReal 4) in a
     plain loop: what any fmpy-based master pays, without exchange logic or checks."""
-    from building_sway.cosim.slave import Slave
+    from building_sway.cosim.fmi2 import FMI2Slave as Slave
 
     slaves = {name: Slave(comp) for name, comp in system.components.items()}
     try:
@@ -225,7 +225,7 @@ def bench_in_process(t_end: float, repeats: int) -> dict:
 
 def bench_calls(fmus: dict, n: int = 100_000) -> dict:
     """Per-call cost of fmpy's ctypes fmi2DoStep / fmi2GetReal / fmi2SetReal (1 value)."""
-    from building_sway.cosim.slave import Slave
+    from building_sway.cosim.fmi2 import FMI2Slave as Slave
     from building_sway.cosim.system import load_system
     from building_sway.testing.linear_pair import LinearPair, write_pair_system
 

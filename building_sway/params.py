@@ -32,12 +32,25 @@ __all__ = [
     "SWAY_SHAPES",
     "PROFILE_KINDS",
     "field_info",
+    "SWAY_MODES",
+    "SEED_MAX",
+    "check_sway_source",
     "load_parameters",
     "parse_overrides",
 ]
 
 SWAY_SHAPES = ("cubic", "paper", "cantilever")
 PROFILE_KINDS = ("trapezoidal", "constant_speed")
+#: Modes of the sway generator (the BuildingSway FMU): A0 sin(Omega0 t + phi), or the
+#: narrow-band filter of Eq. (3.1) driven by seeded white noise.
+SWAY_MODES = ("harmonic", "narrowband")
+#: Largest noise seed of the sway generator (an FMI Integer is 32-bit).
+SEED_MAX = 2 ** 31 - 1
+
+
+def check_sway_source(mode, seed) -> tuple[str, int]:
+    """``(mode, seed)`` of the sway generator, checked (:data:`SWAY_MODES`, [0, SEED_MAX])."""
+    return choice("mode", mode, SWAY_MODES), integer("seed", seed, lo=0, hi=SEED_MAX)
 
 
 def _p(default, unit: str, symbol: str, doc: str, *, lo=None, hi=None,

@@ -28,21 +28,17 @@ from __future__ import annotations
 import numpy as np
 
 from building_sway import model, sway
-from building_sway.errors import ParameterError
-from building_sway.params import SwayParams, field_info
+from building_sway.params import SEED_MAX, SWAY_MODES, SwayParams, check_sway_source, field_info
 
 from .slave_base import SlaveBase, Var, parameter_vars
 
 __all__ = ["BuildingSway", "MODES", "PARAMETER_NAMES"]
 
 #: Values of the ``mode`` parameter.
-MODES = ("harmonic", "narrowband")
+MODES = SWAY_MODES
 
 #: The dataclass fields that are FMU parameters (every field of SwayParams).
 PARAMETER_NAMES = tuple(name for name, meta in field_info().items() if meta["group"] == "sway")
-
-_SEED_MAX = 2 ** 31 - 1  # an FMI Integer is 32-bit
-
 
 class BuildingSway(SlaveBase):
     """Top-of-rope building sway, harmonic or narrow-band (FMI 2.0 co-simulation)."""
@@ -56,7 +52,7 @@ class BuildingSway(SlaveBase):
         params = parameter_vars(PARAMETER_NAMES) + (
             Var("seed", "Integer", "parameter", start=0,
                 description="seed of the noise in narrowband mode: numpy Generator(PCG64("
-                            f"SeedSequence(seed))) (valid range [0, {_SEED_MAX}])"),
+                            f"SeedSequence(seed))) (valid range [0, {SEED_MAX}])"),
             Var("mode", "String", "parameter", start="harmonic",
                 description="'harmonic' (A0 sin(Omega0 t + phi)) or 'narrowband' (filter of "
                             "Eq. 3.1 driven by white noise)"),
@@ -77,14 +73,7 @@ class BuildingSway(SlaveBase):
     def _configure(self) -> None:
         values = self._values
         self._sway = SwayParams(**{name: values[name] for name in PARAMETER_NAMES})
-        mode = values["mode"]
-        if mode not in MODES:
-            raise ParameterError(f"mode = {mode!r} is invalid; valid range: one of "
-                                 + ", ".join(repr(m) for m in MODES))
-        seed = values["seed"]
-        if not 0 <= seed <= _SEED_MAX:
-            raise ParameterError(f"seed = {seed!r} is invalid; valid range: an integer in "
-                                 f"[0, {_SEED_MAX}]")
+        mode, _ = check_sway_source(values["mode"], values["seed"])
         self._mode = mode
         w0 = self._sway.omega0
         self._f1 = 2.0 * self._sway.filter_damping_ratio * w0  # 2 zeta_f Omega0

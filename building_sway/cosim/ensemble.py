@@ -33,6 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import ParameterError
+from ..params import SEED_MAX
 from ..validation import integer, is_integer, range_error
 from ..montecarlo.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 from .master import Master, MasterConfig
@@ -41,7 +42,6 @@ from .system import load_system
 __all__ = ["EnsembleConfig", "EnsemblePlan", "run_cosim_ensemble", "run_blocks",
            "plan_ensemble", "ensemble_statistics"]
 
-_SEED_MAX = 2 ** 31 - 1
 
 
 @dataclass(frozen=True)
@@ -90,9 +90,9 @@ class EnsembleConfig:
         integer("n_samples", self.n_samples, lo=1)
         integer("block_size", self.block_size, lo=1)
         if not is_integer(self.seed) or not 0 <= self.seed \
-                or self.seed + self.n_samples - 1 > _SEED_MAX:
+                or self.seed + self.n_samples - 1 > SEED_MAX:
             raise range_error("seed", self.seed, "-",
-                              f"an integer in [0, {_SEED_MAX} - n_samples + 1]")
+                              f"an integer in [0, {SEED_MAX} - n_samples + 1]")
         if self.n_workers is not None:
             integer("n_workers", self.n_workers, lo=1)
         if self.master.error_control is not None:

@@ -20,8 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import Mapping
 
-from ..validation import choice, integer
-from ..params import Parameters
+from ..params import SWAY_MODES, Parameters, check_sway_source
 from .ssp import (
     ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
 )
@@ -32,8 +31,7 @@ __all__ = ["SWAY_SIGNALS", "MODES", "standard_labels", "standard_description",
 #: The connected outputs of BuildingSway (= inputs of CableCar).
 SWAY_SIGNALS = ("v0", "v0_dot", "v0_ddot", "v0_dddot")
 #: Values of the BuildingSway ``mode`` parameter.
-MODES = ("harmonic", "narrowband")
-_SEED_MAX = 2 ** 31 - 1
+MODES = SWAY_MODES
 
 
 def standard_labels(n_modes: int = 1) -> dict[str, str]:
@@ -89,8 +87,7 @@ def standard_description(params: Parameters, *, building_md, car_md, mode: str =
         Component -> FMU source in the archive (default ``resources/BuildingSway.fmu``,
         ``resources/CableCar.fmu``).
     """
-    choice("mode", mode, MODES)
-    integer("seed", seed, lo=0, hi=_SEED_MAX)
+    check_sway_source(mode, seed)
     sources = dict(sources or {"building": "resources/BuildingSway.fmu",
                                "car": "resources/CableCar.fmu"})
     values = dict(params.flat())
