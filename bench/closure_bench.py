@@ -48,7 +48,7 @@ _FIRST_CALL_SNIPPET = """
 import os, time
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
 t0 = time.perf_counter()
-from building_sway import closure
+from building_sway.moments import closure
 t1 = time.perf_counter()
 r = closure.moment_closure()
 t2 = time.perf_counter()

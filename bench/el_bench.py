@@ -41,7 +41,7 @@ _FIRST_CALL_SNIPPET = """
 import os, time
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
 t0 = time.perf_counter()
-from building_sway import linearization as el
+from building_sway.moments import linearization as el
 t1 = time.perf_counter()
 r = el.equivalent_linearization()
 t2 = time.perf_counter()
