@@ -53,6 +53,8 @@ class _FixedLength:
         self.segments = (Segment(0.0, math.inf, length, 0.0, 0.0),)
         self.breakpoints = ()
 
+    pieces = TravelProfile.pieces
+
 
 def _duffing_into(y, coef, out):
     """x'' + c x' + k x + e x^3 = noise, coef = [c, k, e] (model.drift_into style)."""
@@ -488,11 +490,14 @@ def test_compiled_caches_are_stamped_with_their_sources():
     import hashlib
     from pathlib import Path
 
+    from building_sway import profile
+
     closure.moment_closure(P, t_end=1.0, method="cumulant2")
     closure_engine.rates(closure.cable_car_tables(P, 2), np.zeros(35),
                          car_frame.extended_coefficients(P, 10.0, 0.0, 0.0, filter_alpha=ALPHA))
     for owner, mods, fns in (
-            (closure, (model, closure_engine.ode, polydrift, moment_system, car_frame),
+            (closure, (model, profile, closure_engine.ode, polydrift, moment_system,
+                       car_frame),
              (closure._rhs_model, closure._run_model)),
             (closure_engine, (closure_engine.ode, polydrift, moment_system),
              (closure_engine._rates_compiled, closure_engine._rhs_fixed,

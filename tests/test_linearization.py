@@ -190,6 +190,8 @@ class _FixedLength:
         self.segments = (Segment(0.0, math.inf, length, 0.0, 0.0),)
         self.breakpoints = ()
 
+    pieces = TravelProfile.pieces
+
 
 @pytest.mark.parametrize("route", ["closed_form", "cubature"])
 def test_linear_limit_equals_exact_linear_solution(route):
@@ -359,11 +361,12 @@ def test_compiled_caches_are_stamped_with_model_source():
     import hashlib
     from pathlib import Path
 
+    from building_sway import profile
     from building_sway.moments import el_kernels
 
     el.equivalent_linearization(P, t_end=1.0)
     h = hashlib.sha256()
-    for mod in (model, gaussian, ode, el_kernels):
+    for mod in (model, profile, gaussian, ode, el_kernels):
         h.update(Path(mod.__file__).read_bytes())
     for fn in (el._run_closed, el._run_cubature):
         assert fn._cache._cache_file._source_stamp == h.digest()

@@ -62,13 +62,13 @@ import numpy as np
 from .. import jit
 from . import car_frame, engine as closure_engine, moment_maps, moment_system, ode, polydrift
 from . import linearization as el
-from .. import model, sway
+from .. import model, profile as travel_profile, sway
 from .engine import DEFAULT_ATOL, DEFAULT_RTOL, INTEGRATORS
 from .closure_result import ClosureResult
 from .linearization import MomentResult
 from .moment_system import ClosureTables, build_tables, closure_rates_packed
 from ..params import Parameters, range_error
-from ..profile import TravelProfile
+from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
 
 numba = jit.require_numba()
 
@@ -111,9 +111,9 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
     profile = TravelProfile(params.profile) if profile is None else profile
     ends = [sg.t_end for sg in profile.segments if np.isfinite(sg.t_end)]
     t_last = max(ends) if ends else 1.0
-    pieces = _pieces(profile, 0.0, t_last + 1.0)
+    pieces = profile.pieces(0.0, t_last + 1.0)
     t = np.linspace(0.0, t_last + 1.0, 16)
-    L, V, a = _kinematics(pieces, _piece_rows(pieces, t), t)
+    L, V, a = piece_kinematics(pieces, piece_rows(pieces, t), t)
     samples = car_frame.extended_coefficients(params, L, V, a, filter_alpha=alpha)
     if coefficient_hook is not None:
         nc = model.n_coefficients(n_modes)
@@ -128,13 +128,11 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
 def _rhs_model(t, z, args, out):
     """Closed moment rates on one profile piece: coefficients at (L, V, a)(t), then (M.1-2)."""
     consts, n_modes, extended, t_s, l_s, v_s, a_s, coef, work_c, tabs, work = args
-    tau = t - t_s
-    L = l_s + v_s * tau + 0.5 * a_s * tau * tau
-    V = v_s + a_s * tau
+    L, V, a = kinematics(t, t_s, l_s, v_s, a_s)
     if extended:
-        car_frame.extended_coefficients_into(consts, n_modes, L, V, a_s, coef, work_c)
+        car_frame.extended_coefficients_into(consts, n_modes, L, V, a, coef, work_c)
     else:
-        model.coefficients_into(consts, n_modes, L, V, a_s, coef)
+        model.coefficients_into(consts, n_modes, L, V, a, coef)
     closure_rates_packed(z, coef, tabs, work, out)
 
 
@@ -173,35 +171,11 @@ def _stamp() -> None:
     if not _STAMPED:
         _STAMPED = True
         closure_engine.stamp_caches((_rhs_model, _run_model),
-                                    (model, ode, polydrift, moment_system, car_frame), __file__)
+                                    (model, travel_profile, ode, polydrift, moment_system, car_frame),
+                                    __file__)
 
 
 # --- helpers ----------------------------------------------------------------------------------
-def _pieces(profile, t0: float, t1: float) -> np.ndarray:
-    """Rows (t_start, t_end, L, V, a) of the constant-acceleration pieces covering [t0, t1]."""
-    rows = []
-    for sg in profile.segments:
-        a, b = max(t0, sg.t_start), min(t1, sg.t_end)
-        if b > a:
-            tau = a - sg.t_start
-            rows.append((a, b, sg.length + sg.speed * tau + 0.5 * sg.accel * tau * tau,
-                         sg.speed + sg.accel * tau, sg.accel))
-    return np.array(rows, dtype=float)
-
-
-def _piece_rows(pieces: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Piece of each output time, one-sided like the integration (a time on a breakpoint
-    belongs to the piece ending there)."""
-    return np.clip(np.searchsorted(pieces[:, 0], times, side="left") - 1, 0, len(pieces) - 1)
-
-
-def _kinematics(pieces, rows, times):
-    tau = times - pieces[rows, 0]
-    acc = pieces[rows, 4]
-    return (pieces[rows, 2] + pieces[rows, 3] * tau + 0.5 * acc * tau * tau,
-            pieces[rows, 3] + acc * tau, acc)
-
-
 def _default_scales(params: Parameters, times: np.ndarray, profile) -> np.ndarray:
     """Peak RMS sqrt(max_t (P_kk + mu_k^2)) of each state in Gaussian EL (floored).
 
@@ -217,8 +191,7 @@ def _default_scales(params: Parameters, times: np.ndarray, profile) -> np.ndarra
 def _to_original(tables: ClosureTables, params: Parameters, pieces, times, y_out, alpha):
     """Means and covariances of the model's state from the car-frame moments (Q.1)."""
     n_modes = params.rope.n_modes
-    rows = _piece_rows(pieces, times)
-    L, V, a = _kinematics(pieces, rows, times)
+    L, V, a = piece_kinematics(pieces, piece_rows(pieces, times), times)
     coef = car_frame.extended_coefficients(params, L, V, a, filter_alpha=alpha)
     return moment_maps.map_moments(car_frame.inverse_map(n_modes), coef, y_out[:, :tables.n],
                                    lambda mono: tables.central_moment(y_out, mono))
@@ -259,7 +232,8 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
         State scales of the closure's coordinates [units of the states] (default: peak RMS
         of each state in Gaussian EL).
     profile : TravelProfile, optional
-        Any object with ``segments`` (:class:`building_sway.profile.Segment`).
+        Any object with its ``segments`` and ``pieces(t0, t1)``
+        (:meth:`building_sway.profile.TravelProfile.pieces`).
     coefficient_hook : callable, optional
         Test seam ``hook(coef) -> coef`` on the model's packed coefficients (e.g.
         :func:`linearization.linear_coefficient_hook`); needs ``integrator="scipy"``. The car
@@ -300,7 +274,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
               else closure_engine.check_scales(scales, tables.n))
     alpha = sway.filter_alpha(params.sway)
     consts = model.physical_constants(params, filter_alpha=alpha)
-    pieces = _pieces(profile, float(times[0]), float(times[-1]))
+    pieces = profile.pieces(float(times[0]), float(times[-1]))
     mu0, P0 = el.initial_moments(params)  # zero covariance: the car frame coincides at t = 0
     z0 = tables.gaussian_state(mu0, P0)
     atol_v = closure_engine.atol_vector(tables, scales, atol)
@@ -312,13 +286,12 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
 
         def coef_fn(t, piece):
             row = pieces[piece]
-            tau = t - row[0]
-            L, V = row[2] + row[3] * tau + 0.5 * row[4] * tau * tau, row[3] + row[4] * tau
+            L, V, a = kinematics(t, row[0], row[2], row[3], row[4])
             c = np.empty(n_coef)
             if extended:
-                car_frame.extended_coefficients_into(consts, n_modes, L, V, row[4], c, work_c)
+                car_frame.extended_coefficients_into(consts, n_modes, L, V, a, c, work_c)
             else:
-                model.coefficients_into(consts, n_modes, L, V, row[4], c)
+                model.coefficients_into(consts, n_modes, L, V, a, c)
             if coefficient_hook is not None:
                 nc = model.n_coefficients(n_modes)
                 c[:nc] = np.asarray(coefficient_hook(c[:nc].copy()), dtype=float)

@@ -14,7 +14,8 @@ import sys
 import numpy as np
 
 from ..jit import jitable
-from .. import jit, model
+from .. import jit, model, profile
+from ..profile import kinematics
 from . import gaussian, ode
 
 numba = jit.require_numba()
@@ -194,18 +195,11 @@ def _cubature_moments_into(coef, mu, P, unit_points, weights, factor, points, f_
 
 
 # --- compiled right-hand sides and drivers -------------------------------------------------
-@jitable
-def _piece_kinematics(t, t_start, length, speed, accel):
-    """(L, V, a) on one constant-acceleration piece of the travel profile (profile.Segment)."""
-    tau = t - t_start
-    return length + speed * tau + 0.5 * accel * tau * tau, speed + accel * tau, accel
-
-
 @numba.njit(cache=True)
 def _rhs_closed(t, z, args, out):
     """Route (a) moment rates at time t on one profile piece: ``out`` = dz/dt, z packed."""
     consts, d, t_s, l_s, v_s, a_s, coef, mu, P, ec, B, work = args
-    L, V, a = _piece_kinematics(t, t_s, l_s, v_s, a_s)
+    L, V, a = kinematics(t, t_s, l_s, v_s, a_s)
     model.coefficients_into(consts, 1, L, V, a, coef)
     _unpack_into(z, 7, mu, P)
     closed_form_moments_into(coef, mu, P, ec, B)
@@ -219,7 +213,7 @@ def _rhs_cubature(t, z, args, out):
      points, f_val, j_val) = args
     n = mu.shape[0]
     n_modes = (n - 5) // 2
-    L, V, a = _piece_kinematics(t, t_s, l_s, v_s, a_s)
+    L, V, a = kinematics(t, t_s, l_s, v_s, a_s)
     model.coefficients_into(consts, n_modes, L, V, a, coef)
     _unpack_into(z, n, mu, P)
     _cubature_moments_into(coef, mu, P, unit_points, weights, factor, points, f_val, j_val, ec, B)
@@ -348,4 +342,4 @@ _CACHED = (_rhs_closed, _rhs_cubature, _run_closed, _run_cubature, _first_non_ps
 
 def stamp_caches() -> None:
     """Key the drivers' disk caches on model.py, gaussian.py and ode.py too."""
-    jit.stamp_caches(_CACHED, (model, gaussian, ode, sys.modules[__name__]))
+    jit.stamp_caches(_CACHED, (model, profile, gaussian, ode, sys.modules[__name__]))

@@ -53,13 +53,13 @@ import numpy as np
 from . import gaussian, ode
 from .. import model, sway
 from .el_kernels import (
-    _first_non_psd, _pack, _piece_kinematics, _run_closed, _run_cubature, _unpack,
+    _first_non_psd, _pack, _run_closed, _run_cubature, _unpack,
     closed_form_moments_into,
 )
 from .el_kernels import stamp_caches as _stamp_caches
 from ..errors import ParameterError
 from ..params import Parameters, range_error
-from ..profile import TravelProfile
+from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
 
 __all__ = [
     "ROUTES",
@@ -410,18 +410,6 @@ def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarr
     return hook
 
 
-def _pieces(profile, t0: float, t1: float) -> np.ndarray:
-    """Rows (t_start, t_end, L, V, a) of constant-acceleration pieces covering [t0, t1]."""
-    rows = []
-    for sg in profile.segments:
-        a = max(t0, sg.t_start)
-        b = min(t1, sg.t_end)
-        if b > a:
-            L, V, acc = _piece_kinematics(a, sg.t_start, sg.length, sg.speed, sg.accel)
-            rows.append((a, b, L, V, acc))
-    return np.array(rows, dtype=float)
-
-
 def _check_choice(name, value, choices):
     if value not in choices:
         raise range_error(name, value, "-", "one of " + ", ".join(repr(c) for c in choices))
@@ -468,8 +456,8 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     rule : {"degree3", "degree5"}
         Cubature rule (route "cubature"); both are exact here.
     profile : TravelProfile, optional
-        Travel profile (default ``TravelProfile(params.profile)``); any object with
-        ``segments`` (:class:`building_sway.profile.Segment`) works.
+        Travel profile (default ``TravelProfile(params.profile)``); any object with its
+        ``pieces(t0, t1)`` (:meth:`building_sway.profile.TravelProfile.pieces`) works.
     coefficient_hook : callable, optional
         Test seam: ``hook(coef) -> coef`` applied to every packed coefficient vector before
         use (e.g. :func:`linear_coefficient_hook`). A Python callable, so it needs
@@ -511,7 +499,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     d = model.diffusion(n_modes, alpha, params.sway.spectral_level)
     mu0, P0 = initial_moments(params)
     labels = model.state_labels(n_modes)
-    pieces = _pieces(profile, float(times[0]), float(times[-1]))
+    pieces = profile.pieces(float(times[0]), float(times[-1]))
     unit_points, weights = gaussian.unit_rule(len(labels), rule)
 
     if method == "scipy":
@@ -520,7 +508,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
 
         def expected_drift(t, mean, cov, piece):
             row = pieces[piece]
-            L, V, a = _piece_kinematics(t, row[0], row[2], row[3], row[4])
+            L, V, a = kinematics(t, row[0], row[2], row[3], row[4])
             coef = model.coefficients_into(consts, n_modes, L, V, a, np.empty(n_coef))
             if coefficient_hook is not None:
                 coef = np.asarray(coefficient_hook(coef), dtype=float)
@@ -549,9 +537,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     if return_B and ok:
         # B(t) of Eq. (4.17) at the output times, one-sided like the integration: a time on a
         # breakpoint belongs to the piece ending there
-        rows = np.clip(np.searchsorted(pieces[:, 0], times, side="left") - 1, 0, len(pieces) - 1)
-        L, V, a = _piece_kinematics(times, pieces[rows, 0], pieces[rows, 2], pieces[rows, 3],
-                                    pieces[rows, 4])
+        L, V, a = piece_kinematics(pieces, piece_rows(pieces, times), times)
         coef = model.coefficients_into(consts, n_modes, L, V, a,
                                        np.empty((times.size, model.n_coefficients(n_modes))))
         B = linearized_drift(coef, means, covs, route=route, rule=rule)[1]
