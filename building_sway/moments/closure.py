@@ -126,9 +126,10 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
 # --- compiled driver ------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _rhs_model(t, z, args, out):
-    """Closed moment rates on one profile piece: coefficients at (L, V, a)(t), then (M.1-2)."""
-    consts, n_modes, extended, t_s, l_s, v_s, a_s, coef, work_c, tabs, work = args
-    L, V, a = kinematics(t, t_s, l_s, v_s, a_s)
+    """Closed moment rates on the profile piece ``piece`` (a row of
+    :meth:`TravelProfile.pieces`): coefficients at (L, V, a)(t), then (M.1-2)."""
+    consts, n_modes, extended, piece, coef, work_c, tabs, work = args
+    L, V, a = kinematics(t, piece[0], piece[2], piece[3], piece[4])
     if extended:
         car_frame.extended_coefficients_into(consts, n_modes, L, V, a, coef, work_c)
     else:
@@ -140,27 +141,10 @@ def _rhs_model(t, z, args, out):
 def _run_model(consts, n_modes, extended, n_coef, pieces, z0, t_out, rtol, atol, max_steps,
                tabs, work):
     """Integrate over the profile pieces (rows t0, t1, L, V, a); returns the output rows."""
-    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
-    coef = np.empty(n_coef)
-    work_c = np.empty(model.n_coefficients(n_modes), dtype=np.complex128)
-    z = z0.copy()
-    i_out = 0
-    h = 0.0
-    status = 0
-    n_acc = 0
-    n_rhs = 0
-    t = pieces[0, 0]
-    for s in range(pieces.shape[0]):
-        args = (consts, n_modes, extended, pieces[s, 0], pieces[s, 2], pieces[s, 3],
-                pieces[s, 4], coef, work_c, tabs, work)
-        z, i_out, status, t, h, na, nr, nf = ode.dopri5(
-            _rhs_model, args, pieces[s, 0], pieces[s, 1], z, t_out, y_out, i_out, rtol, atol,
-            h, np.inf, max_steps - n_acc)
-        n_acc += na
-        n_rhs += nf
-        if status != 0:
-            break
-    return y_out, status, t, n_acc, n_rhs
+    piece = np.empty(pieces.shape[1])
+    args = (consts, n_modes, extended, piece, np.empty(n_coef),
+            np.empty(model.n_coefficients(n_modes), dtype=np.complex128), tabs, work)
+    return ode.dopri5_pieces(_rhs_model, args, piece, pieces, z0, t_out, rtol, atol, max_steps)
 
 
 _STAMPED = False

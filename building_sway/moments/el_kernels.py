@@ -197,9 +197,10 @@ def _cubature_moments_into(coef, mu, P, unit_points, weights, factor, points, f_
 # --- compiled right-hand sides and drivers -------------------------------------------------
 @numba.njit(cache=True)
 def _rhs_closed(t, z, args, out):
-    """Route (a) moment rates at time t on one profile piece: ``out`` = dz/dt, z packed."""
-    consts, d, t_s, l_s, v_s, a_s, coef, mu, P, ec, B, work = args
-    L, V, a = kinematics(t, t_s, l_s, v_s, a_s)
+    """Route (a) moment rates at time t on the profile piece ``piece`` (a row of
+    :meth:`TravelProfile.pieces`): ``out`` = dz/dt, z packed."""
+    consts, d, piece, coef, mu, P, ec, B, work = args
+    L, V, a = kinematics(t, piece[0], piece[2], piece[3], piece[4])
     model.coefficients_into(consts, 1, L, V, a, coef)
     _unpack_into(z, 7, mu, P)
     closed_form_moments_into(coef, mu, P, ec, B)
@@ -209,11 +210,11 @@ def _rhs_closed(t, z, args, out):
 @numba.njit(cache=True)
 def _rhs_cubature(t, z, args, out):
     """Route (b) moment rates (exact cubature on the model's drift and Jacobian)."""
-    (consts, d, t_s, l_s, v_s, a_s, coef, mu, P, ec, B, work, unit_points, weights, factor,
-     points, f_val, j_val) = args
+    (consts, d, piece, coef, mu, P, ec, B, work, unit_points, weights, factor, points, f_val,
+     j_val) = args
     n = mu.shape[0]
     n_modes = (n - 5) // 2
-    L, V, a = kinematics(t, t_s, l_s, v_s, a_s)
+    L, V, a = kinematics(t, piece[0], piece[2], piece[3], piece[4])
     model.coefficients_into(consts, n_modes, L, V, a, coef)
     _unpack_into(z, n, mu, P)
     _cubature_moments_into(coef, mu, P, unit_points, weights, factor, points, f_val, j_val, ec, B)
@@ -234,30 +235,11 @@ def _outputs(y_out, n):
 @numba.njit(cache=True)
 def _run_closed(consts, d, pieces, z0, t_out, rtol, atol, max_steps):
     """Integrate route (a) over the pieces ``(t0, t1, L, V, a)`` (rows of ``pieces``)."""
-    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
-    coef = np.empty(3 + 6 + 6)  # n_coefficients(1)
-    mu = np.empty(7)
-    P = np.empty((7, 7))
-    ec = np.empty(7)
-    B = np.empty((7, 7))
-    work = np.empty((7, 7))
-    z = z0.copy()
-    i_out = 0
-    h = 0.0
-    status = 0
-    n_acc = 0
-    n_rhs = 0
-    t = pieces[0, 0]
-    for s in range(pieces.shape[0]):
-        args = (consts, d, pieces[s, 0], pieces[s, 2], pieces[s, 3], pieces[s, 4], coef, mu, P,
-                ec, B, work)
-        z, i_out, status, t, h, na, nr, nf = ode.dopri5(
-            _rhs_closed, args, pieces[s, 0], pieces[s, 1], z, t_out, y_out, i_out, rtol, atol,
-            h, np.inf, max_steps - n_acc)
-        n_acc += na
-        n_rhs += nf
-        if status != 0:
-            break
+    piece = np.empty(pieces.shape[1])
+    args = (consts, d, piece, np.empty(3 + 6 + 6), np.empty(7), np.empty((7, 7)), np.empty(7),
+            np.empty((7, 7)), np.empty((7, 7)))  # coef (n_coefficients(1)), mu, P, ec, B, work
+    y_out, status, t, n_acc, n_rhs = ode.dopri5_pieces(_rhs_closed, args, piece, pieces, z0,
+                                                       t_out, rtol, atol, max_steps)
     means, covs = _outputs(y_out, 7)
     return means, covs, status, t, n_acc, n_rhs
 
@@ -267,34 +249,13 @@ def _run_cubature(consts, n_modes, d, pieces, z0, t_out, rtol, atol, max_steps, 
                   weights):
     """Integrate route (b) over the pieces ``(t0, t1, L, V, a)``."""
     n = 2 * n_modes + 5
-    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
+    piece = np.empty(pieces.shape[1])
     coef = np.empty(3 * n_modes * n_modes + 6 * n_modes + 6)  # n_coefficients(n_modes)
-    mu = np.empty(n)
-    P = np.empty((n, n))
-    ec = np.empty(n)
-    B = np.empty((n, n))
-    work = np.empty((n, n))
-    factor = np.empty((n, n))
-    points = np.empty((unit_points.shape[0], n))
-    f_val = np.empty(n)
-    j_val = np.empty((n, n))
-    z = z0.copy()
-    i_out = 0
-    h = 0.0
-    status = 0
-    n_acc = 0
-    n_rhs = 0
-    t = pieces[0, 0]
-    for s in range(pieces.shape[0]):
-        args = (consts, d, pieces[s, 0], pieces[s, 2], pieces[s, 3], pieces[s, 4], coef, mu, P,
-                ec, B, work, unit_points, weights, factor, points, f_val, j_val)
-        z, i_out, status, t, h, na, nr, nf = ode.dopri5(
-            _rhs_cubature, args, pieces[s, 0], pieces[s, 1], z, t_out, y_out, i_out, rtol, atol,
-            h, np.inf, max_steps - n_acc)
-        n_acc += na
-        n_rhs += nf
-        if status != 0:
-            break
+    args = (consts, d, piece, coef, np.empty(n), np.empty((n, n)), np.empty(n), np.empty((n, n)),
+            np.empty((n, n)), unit_points, weights, np.empty((n, n)),
+            np.empty((unit_points.shape[0], n)), np.empty(n), np.empty((n, n)))
+    y_out, status, t, n_acc, n_rhs = ode.dopri5_pieces(_rhs_cubature, args, piece, pieces, z0,
+                                                       t_out, rtol, atol, max_steps)
     means, covs = _outputs(y_out, n)
     return means, covs, status, t, n_acc, n_rhs
 

@@ -101,24 +101,13 @@ def _rhs_fixed(t, z, args, out):
 @numba.njit(cache=True)
 def _run_fixed(coef, cuts, z0, t_out, rtol, atol, max_steps, tabs, work):
     """Integrate with constant coefficients, restarting at ``cuts`` (increasing times)."""
-    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
-    z = z0.copy()
-    i_out = 0
-    h = 0.0
-    status = 0
-    n_acc = 0
-    n_rhs = 0
-    t = cuts[0]
-    args = (coef, tabs, work)
-    for s in range(cuts.shape[0] - 1):
-        z, i_out, status, t, h, na, nr, nf = ode.dopri5(
-            _rhs_fixed, args, cuts[s], cuts[s + 1], z, t_out, y_out, i_out, rtol, atol, h,
-            np.inf, max_steps - n_acc)
-        n_acc += na
-        n_rhs += nf
-        if status != 0:
-            break
-    return y_out, status, t, n_acc, n_rhs
+    pieces = np.empty((cuts.shape[0] - 1, 2))
+    for s in range(pieces.shape[0]):
+        pieces[s, 0] = cuts[s]
+        pieces[s, 1] = cuts[s + 1]
+    piece = np.empty(2)
+    return ode.dopri5_pieces(_rhs_fixed, (coef, tabs, work), piece, pieces, z0, t_out, rtol,
+                             atol, max_steps)
 
 
 def stamp_caches(functions, modules, own_file: str) -> None:

@@ -39,7 +39,7 @@ from .. import jit
 
 numba = jit.require_numba()
 
-__all__ = ["dopri5", "STATUS_MESSAGES"]
+__all__ = ["dopri5", "dopri5_pieces", "STATUS_MESSAGES"]
 
 STATUS_MESSAGES = {
     0: "integration successful",
@@ -282,3 +282,66 @@ def dopri5(rhs, args, t0, t1, y0, t_out, y_out, i_out, rtol, atol, h_init, h_max
             h = h / min(1.0 / _FAC_MIN, fac11 / _SAFETY)
             last_rejected = True
     return y, i_out, status, t, h, n_acc, n_rej, n_rhs
+
+
+@numba.njit(inline="always")
+def dopri5_pieces(rhs, args, piece, pieces, z0, t_out, rtol, atol, max_steps):
+    """Integrate y' = rhs(t, y) over consecutive pieces, restarting at each piece's start.
+
+    Before piece ``s`` the row ``pieces[s]`` is copied into ``piece``, which ``rhs`` reads
+    through ``args`` (e.g. the travel profile's L, V, a at the piece's start,
+    :meth:`building_sway.profile.TravelProfile.pieces`); the piece is integrated over
+    ``[pieces[s, 0], pieces[s, 1]]`` by :func:`dopri5`, continuing with the state and the
+    step size the previous piece ended with. The integration stops at the first failure.
+
+    Parameters
+    ----------
+    rhs : numba-jitted function
+        ``rhs(t, y, args, out)`` as for :func:`dopri5`.
+    args : tuple
+        Passed to ``rhs``; holds ``piece`` when ``rhs`` needs the row of its piece.
+    piece : ndarray (m,)
+        Filled with the current row of ``pieces``.
+    pieces : ndarray (n_pieces, m), m >= 2
+        Rows ``(t_start, t_end, ...)`` [s], consecutive (``pieces[s, 1] == pieces[s + 1, 0]``).
+    z0 : ndarray (n,)
+        State at ``pieces[0, 0]``.
+    t_out : ndarray (n_out,)
+        Increasing output times [s].
+    rtol : float
+        Relative tolerance.
+    atol : ndarray (n,)
+        Absolute tolerances.
+    max_steps : int
+        Largest number of accepted steps over all pieces (each piece may attempt the rest).
+
+    Returns
+    -------
+    y_out : ndarray (n_out, n)
+        States at ``t_out`` (nan where not reached).
+    status : int
+        See :data:`STATUS_MESSAGES` (of the piece that stopped, or 0).
+    t : float
+        Time reached [s].
+    n_accepted, n_rhs : int
+        Accepted steps and right-hand-side evaluations over all pieces.
+    """
+    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
+    z = z0.copy()
+    i_out = 0
+    h = 0.0
+    status = 0
+    n_acc = 0
+    n_rhs = 0
+    t = pieces[0, 0]
+    for s in range(pieces.shape[0]):
+        for k in range(pieces.shape[1]):
+            piece[k] = pieces[s, k]
+        z, i_out, status, t, h, na, nr, nf = dopri5(
+            rhs, args, pieces[s, 0], pieces[s, 1], z, t_out, y_out, i_out, rtol, atol, h,
+            np.inf, max_steps - n_acc)
+        n_acc += na
+        n_rhs += nf
+        if status != 0:
+            break
+    return y_out, status, t, n_acc, n_rhs
