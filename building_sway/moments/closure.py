@@ -55,6 +55,7 @@ Gaussian equivalent-linearization run (a few milliseconds). Checks:
 from __future__ import annotations
 
 import functools
+import sys
 from typing import Callable
 
 import numpy as np
@@ -147,16 +148,9 @@ def _run_model(consts, n_modes, extended, n_coef, pieces, z0, t_out, rtol, atol,
     return ode.dopri5_pieces(_rhs_model, args, piece, pieces, z0, t_out, rtol, atol, max_steps)
 
 
-_STAMPED = False
-
-
-def _stamp() -> None:
-    global _STAMPED
-    if not _STAMPED:
-        _STAMPED = True
-        closure_engine.stamp_caches((_rhs_model, _run_model),
-                                    (model, travel_profile, ode, polydrift, moment_system, car_frame),
-                                    __file__)
+# numba keys the disk cache on this file only: key it on every file compiled in too
+jit.stamp_caches((_rhs_model, _run_model), (model, travel_profile, ode, polydrift, moment_system,
+                                            car_frame, sys.modules[__name__]))
 
 
 # --- helpers ----------------------------------------------------------------------------------
@@ -286,7 +280,6 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                                                                times, rtol, atol_v)
         status, t_r, n_acc = 0, float(cuts[-1]), 0
     else:
-        _stamp()
         failure = None
         y_out, status, t_r, n_acc, n_rhs = _run_model(
             consts, n_modes, extended, n_coef, pieces, z0, times, rtol, atol_v, int(max_steps),

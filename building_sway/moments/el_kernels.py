@@ -3,7 +3,8 @@
 The right-hand sides of the moment equations (closed form (4.18) for N = 1, exact Gaussian
 cubature for any N) and the drivers that inline :func:`building_sway.moments.ode.dopri5` over the
 pieces of the travel profile. Used by :mod:`building_sway.moments.linearization`, which holds the
-public API; the disk caches are keyed on every file compiled in (:func:`stamp_caches`).
+public API; the disk caches are keyed on every file compiled in (``jit.stamp_caches``, at
+import).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from . import gaussian, ode
 
 numba = jit.require_numba()
 
-__all__ = ["closed_form_moments_into", "stamp_caches"]
+__all__ = ["closed_form_moments_into"]
 
 
 # --- state packing: z = [mu (n), upper triangle of P row by row (n (n + 1) / 2)] -----------
@@ -293,14 +294,8 @@ def _first_non_psd(covs, floor, tol):
     return -1
 
 
-# Numba's disk cache is keyed on the source of the file holding the cached function only; the
-# compiled code here also contains model.py, gaussian.py and ode.py (inlined or register_jitable).
-# Stamp the caches with a hash of all four files so an edit to any of them recompiles. This sets
-# a private attribute of numba's cache (layout of numba 0.68); if it is missing, numba's own
-# (weaker) per-file stamp stays in force. tests/test_linearization.py checks that it applies.
-_CACHED = (_rhs_closed, _rhs_cubature, _run_closed, _run_cubature, _first_non_psd)
-
-
-def stamp_caches() -> None:
-    """Key the drivers' disk caches on model.py, gaussian.py and ode.py too."""
-    jit.stamp_caches(_CACHED, (model, profile, gaussian, ode, sys.modules[__name__]))
+# Numba keys a disk cache on the file of the cached function only; these kernels also compile
+# model.py, profile.py, gaussian.py and ode.py (inlined or jitable): key them on all of them
+# (jit.stamp_caches; tests/test_linearization.py checks that it applies).
+jit.stamp_caches((_rhs_closed, _rhs_cubature, _run_closed, _run_cubature, _first_non_psd),
+                 (model, profile, gaussian, ode, sys.modules[__name__]))

@@ -21,9 +21,8 @@ side) is :func:`building_sway.moments.closure.moment_closure`.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
+import sys
 from typing import Callable, Sequence
 
 import numpy as np
@@ -39,7 +38,7 @@ numba = jit.require_numba()
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rates", "atol_vector",
            "assemble_result", "integrate_scipy", "integrate_closure", "stationary_closure",
-           "stamp_caches", "check_tol", "check_scales"]
+           "check_tol", "check_scales"]
 
 #: Default tolerances (mixed norm; atol relative to the state scales). On the paper's case,
 #: tightening both 100x changes the mean and variance curves by < 1e-6 of their peaks
@@ -81,7 +80,6 @@ def _rates_compiled(z, coef, tabs, work, out):
 def rates(tables: ClosureTables, z, coef) -> np.ndarray:
     """dz/dt of the closed moment equations at one state (compiled; cf. the pure-Python
     reference :func:`moment_system.closure_rates`)."""
-    _stamp()
     z = np.ascontiguousarray(z, dtype=float)
     if z.shape != (tables.size,):
         raise range_error("z", z.shape, "-", f"shape ({tables.size},)")
@@ -110,34 +108,9 @@ def _run_fixed(coef, cuts, z0, t_out, rtol, atol, max_steps, tabs, work):
                              atol, max_steps)
 
 
-def stamp_caches(functions, modules, own_file: str) -> None:
-    """Stamp numba's disk caches of ``functions`` with a hash of the ``modules``' sources.
-
-    Numba keys a cache on the file holding the cached function only; the compiled code also
-    inlines the ``modules`` (as ``linearization._stamp_caches`` does for its drivers). Sets a
-    private attribute of numba's cache (numba 0.6x layout); if it is missing numba's own
-    per-file stamp stays in force.
-    """
-    h = hashlib.sha256()
-    for mod in modules:
-        h.update(Path(mod.__file__).read_bytes())
-    h.update(Path(own_file).read_bytes())
-    stamp = h.digest()
-    for fn in functions:
-        cache_file = getattr(getattr(fn, "_cache", None), "_cache_file", None)
-        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
-            cache_file._source_stamp = stamp
-
-
-_STAMPED = False
-
-
-def _stamp() -> None:
-    global _STAMPED
-    if not _STAMPED:
-        _STAMPED = True
-        stamp_caches((_rates_compiled, _rhs_fixed, _run_fixed), (ode, polydrift, moment_system),
-                     __file__)
+# numba keys the disk cache on this file only: key it on every file compiled in too
+jit.stamp_caches((_rates_compiled, _rhs_fixed, _run_fixed),
+                 (ode, polydrift, moment_system, sys.modules[__name__]))
 
 
 # --- result assembly -----------------------------------------------------------------------------
@@ -232,7 +205,6 @@ def integrate_scipy(tables: ClosureTables, coef_fn: Callable, cuts, z0, times, r
     """
     from scipy.integrate import solve_ivp
 
-    _stamp()
     tabs, work = tables.kernel_args(), tables.work_arrays()
     out = np.full((times.size, tables.size), np.nan)
     z = np.asarray(z0, dtype=float).copy()
@@ -330,7 +302,6 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
             raise range_error("coef", c.shape, "-", f"shape ({tables.drift.n_coef},)")
         coef_fn = lambda t, piece: c  # noqa: E731
         if integrator == "compiled":
-            _stamp()
             y_out, status, t_r, n_acc, n_rhs = _run_fixed(
                 c, cuts, z0, times, rtol, atol_v, int(max_steps), tables.kernel_args(),
                 tables.work_arrays())

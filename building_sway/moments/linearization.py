@@ -56,7 +56,6 @@ from .el_kernels import (
     _first_non_psd, _pack, _run_closed, _run_cubature, _unpack,
     closed_form_moments_into,
 )
-from .el_kernels import stamp_caches as _stamp_caches
 from ..errors import ParameterError
 from ..params import Parameters, range_error
 from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
@@ -273,7 +272,6 @@ def gaussian_expected_drift(drift: Callable, jacobian: Callable, *, rule: str = 
 def _finish(times, means, covs, labels, params, route, method, ok, message, rtol, atol, n_rhs,
             n_steps, B=None) -> MomentResult:
     """The result, after the positive semi-definiteness check of every output covariance."""
-    _stamp_caches()
     if ok:
         if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covs))):
             ok, message = False, "non-finite means or covariances in the output"
@@ -519,7 +517,6 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
                                  labels=labels, params=params, route=route,
                                  return_B=return_B)
 
-    _stamp_caches()
     z0 = _pack(mu0, P0)
     atol_v = np.full(z0.size, atol)
     if route == "closed_form":
