@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from building_sway.deterministic import DeterministicResult, output_grid, solve_deterministic
+from building_sway.deterministic import DeterministicResult, solve_deterministic
 from building_sway.frequencies import FrequencyResult, crossing, natural_frequencies
 from building_sway.params import Parameters
+from building_sway.validation import output_grid
 
 from . import plots
 

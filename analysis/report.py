@@ -403,8 +403,8 @@ def _cosim_section(params: Parameters, out: Path, det, *, quick: bool):
 def _linear_section(params: Parameters, out: Path, *, dt: float) -> str:
     """Frozen-time stationary vs transient variance and frequency-response snapshots."""
     from building_sway import model, sway
-    from building_sway.deterministic import output_grid
     from building_sway.moments.linearization import equivalent_linearization
+    from building_sway.validation import output_grid
 
     from . import linear, plots
 

@@ -13,11 +13,12 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from building_sway import model
-from building_sway.deterministic import output_grid, solve_deterministic
+from building_sway.deterministic import solve_deterministic
 from building_sway.errors import ParameterError
 from building_sway.moments.linearization import equivalent_linearization
 from building_sway.params import Parameters, range_error
 from building_sway.profile import TravelProfile
+from building_sway.validation import output_grid
 
 from .linear import FrozenPoles, frozen_poles, unstable_intervals
 

@@ -19,14 +19,13 @@ from scipy.integrate import solve_ivp
 
 from . import jit, model
 from .errors import ParameterError, TooManyEvaluations
-from .params import Parameters, range_error
+from .params import Parameters
 from .profile import TravelProfile
+from .validation import output_grid, real
 
 numba = jit.require_numba()
 
-__all__ = ["DeterministicResult", "solve_deterministic", "output_grid", "resolve_times",
-           "DEFAULT_RTOL",
-           "DEFAULT_ATOL"]
+__all__ = ["DeterministicResult", "solve_deterministic", "DEFAULT_RTOL", "DEFAULT_ATOL"]
 
 #: Default tolerances: halving them changes q by less than 1e-8 m on the paper's case
 #: (tests/test_deterministic.py measures it).
@@ -90,30 +89,6 @@ class DeterministicResult:
         return cols
 
 
-def output_grid(t_end: float, dt_output: float) -> np.ndarray:
-    """Output times 0, dt, 2 dt, ... up to ``t_end`` (from an integer counter, no drift)."""
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise range_error("t_end", t_end, "s", "(0, inf)")
-    if not (math.isfinite(dt_output) and 0 < dt_output <= t_end):
-        raise range_error("dt_output", dt_output, "s", f"(0, t_end = {t_end:g}]")
-    n = int(math.floor(t_end / dt_output + 1e-9))
-    times = np.arange(n + 1) * dt_output
-    if t_end - times[-1] > 1e-9 * t_end:
-        times = np.append(times, t_end)
-    return times
-
-
-def resolve_times(times, t_end: float, dt_output: float) -> np.ndarray:
-    """The output times of a moment solver: ``times`` (an increasing 1-d array starting at
-    0 s) or, when None, :func:`output_grid` ``(t_end, dt_output)``."""
-    if times is None:
-        return output_grid(t_end, dt_output)
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
-        raise range_error("times", times, "s", "an increasing 1-d array starting at 0")
-    return times
-
-
 @numba.njit(cache=True)
 def _rhs(t, x, consts, n, L, V, a, amp, omega, phase, coef, u, out):
     """The compiled right-hand side: coefficients at (L, V, a), harmonic sway at t, drift."""
@@ -171,9 +146,8 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
         ``success=False`` with a message naming the time when the integration fails or
         the state leaves the finite range.
     """
-    for name, value in (("rtol", rtol), ("atol", atol)):
-        if not (math.isfinite(value) and 0 < value < 1):
-            raise range_error(name, value, "-", "(0, 1)")
+    rtol = real("rtol", rtol, lo=0.0, hi=1.0)
+    atol = real("atol", atol, lo=0.0, hi=1.0)
     if times is None:
         times = output_grid(t_end, dt_output)
     else:

@@ -447,6 +447,10 @@ def test_dispatcher_interface_and_bad_inputs(paper_run):
         closure.moment_closure(P, coefficient_hook=el.linear_coefficient_hook())
     with pytest.raises(ParameterError, match="coordinates"):
         closure.moment_closure(P, coordinates="polar")
+    with pytest.raises(ParameterError, match="rtol"):  # a bool is not a number
+        closure.moment_closure(P, rtol=True)
+    with pytest.raises(ParameterError, match="scales"):
+        closure.moment_closure(P, scales=np.ones(6))
 
 
 def test_compiled_and_scipy_paths_agree():

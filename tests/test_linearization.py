@@ -347,6 +347,13 @@ def test_bad_inputs_raise():
         el.equivalent_linearization(P, coefficient_hook=el.linear_coefficient_hook())
     with pytest.raises(ParameterError, match="rtol"):
         el.equivalent_linearization(P, rtol=0.0)
+    with pytest.raises(ParameterError, match="rtol"):  # a bool is not a number
+        el.equivalent_linearization(P, rtol=True)
+    with pytest.raises(ParameterError, match="atol"):  # nor is a string
+        el.equivalent_linearization(P, atol="1e-10")
+    with pytest.raises(ParameterError, match="max_steps"):
+        el.equivalent_linearization(P, max_steps=0)
+    assert el.equivalent_linearization(P, t_end=1.0, rtol=np.float64(1e-7)).success
     with pytest.raises(ParameterError, match="times"):
         el.equivalent_linearization(P, times=[0.5, 1.0])
     with pytest.raises(KeyError, match="no state"):

@@ -39,9 +39,9 @@ def _cmd_deterministic(args) -> int:
 
 
 def _cmd_frequencies(args) -> int:
-    from ..deterministic import output_grid
     from ..frequencies import crossing, natural_frequencies
     from ..results import write_csv
+    from ..validation import output_grid
 
     params = params_from_args(args)
     res = natural_frequencies(params, output_grid(args.t_end, args.dt_output))

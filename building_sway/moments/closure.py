@@ -68,8 +68,9 @@ from .engine import DEFAULT_ATOL, DEFAULT_RTOL, INTEGRATORS
 from .closure_result import ClosureResult
 from .linearization import MomentResult
 from .moment_system import ClosureTables, build_tables, closure_rates_packed
-from ..params import Parameters, range_error
+from ..params import Parameters
 from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
+from ..validation import choice, integer, positive, positive_array, range_error, resolve_times
 
 numba = jit.require_numba()
 
@@ -101,9 +102,7 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
     after ``coefficient_hook``, if given). The noise is the additive column d of Eq. (4.9),
     D = d d^T.
     """
-    if coordinates not in COORDINATES:
-        raise range_error("coordinates", coordinates, "-",
-                          "one of " + ", ".join(map(repr, COORDINATES)))
+    choice("coordinates", coordinates, COORDINATES)
     n_modes = params.rope.n_modes
     alpha = sway.filter_alpha(params.sway)
     d = model.diffusion(n_modes, alpha, params.sway.spectral_level)
@@ -228,20 +227,17 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
         ``success=False`` with the time in ``message`` if the integration failed or the
         closure lost positive semi-definiteness.
     """
-    from ..deterministic import resolve_times
-
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise range_error("params", params, "-", "a building_sway.params.Parameters")
-    if method not in METHODS:
-        raise range_error("method", method, "-", "one of " + ", ".join(map(repr, METHODS)))
-    if integrator not in INTEGRATORS:
-        raise range_error("integrator", integrator, "-", "one of 'compiled', 'scipy'")
+    choice("method", method, METHODS)
+    choice("integrator", integrator, INTEGRATORS)
     if coefficient_hook is not None and integrator != "scipy":
         raise range_error("coefficient_hook", coefficient_hook, "-",
                           "None with integrator='compiled'; a hook needs integrator='scipy'")
-    rtol = closure_engine.check_tol("rtol", rtol)
-    atol = closure_engine.check_tol("atol", atol)
+    rtol = positive("rtol", rtol)
+    atol = positive("atol", atol)
+    max_steps = integer("max_steps", max_steps, lo=1)
     times = resolve_times(times, t_end, dt_output)
     profile = TravelProfile(params.profile) if profile is None else profile
     n_modes = params.rope.n_modes
@@ -249,7 +245,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                               coefficient_hook=coefficient_hook)
     extended = coordinates == "quasi_static"
     scales = (_default_scales(params, times, profile) if scales is None
-              else closure_engine.check_scales(scales, tables.n))
+              else positive_array("scales", scales, (tables.n,), "units of the states"))
     alpha = sway.filter_alpha(params.sway)
     consts = model.physical_constants(params, filter_alpha=alpha)
     pieces = profile.pieces(float(times[0]), float(times[-1]))
@@ -282,7 +278,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
     else:
         failure = None
         y_out, status, t_r, n_acc, n_rhs = _run_model(
-            consts, n_modes, extended, n_coef, pieces, z0, times, rtol, atol_v, int(max_steps),
+            consts, n_modes, extended, n_coef, pieces, z0, times, rtol, atol_v, max_steps,
             tables.kernel_args(), tables.work_arrays())
     original = None
     if extended and failure is None and status == 0:
@@ -318,9 +314,7 @@ def linearize_moments(params: Parameters | None = None, method: str = "gaussian"
         ``covariances``, ``mean(s)``, ``variance(s)``, ``success``, ``message``: the CLI
         writes time, then mean_<s> and var_<s> for each state s, whatever the method.
     """
-    if method not in LINEARIZE_METHODS:
-        raise range_error("method", method, "-",
-                          "one of " + ", ".join(map(repr, LINEARIZE_METHODS)))
+    choice("method", method, LINEARIZE_METHODS)
     if method == "gaussian":
         kw = dict(kwargs)
         if "integrator" in kw:

@@ -32,13 +32,12 @@ from . import moment_system, ode, polydrift
 from .closure_result import ClosureResult, first_covariance_failure, realizability
 from ..errors import IntegrationError
 from .moment_system import ClosureTables, build_tables, closure_rates_packed
-from ..params import range_error
+from ..validation import choice, integer, positive, positive_array, range_error
 
 numba = jit.require_numba()
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rates", "atol_vector",
-           "assemble_result", "integrate_scipy", "integrate_closure", "stationary_closure",
-           "check_tol", "check_scales"]
+           "assemble_result", "integrate_scipy", "integrate_closure", "stationary_closure"]
 
 #: Default tolerances (mixed norm; atol relative to the state scales). On the paper's case,
 #: tightening both 100x changes the mean and variance curves by < 1e-6 of their peaks
@@ -181,22 +180,6 @@ def assemble_result(tables: ClosureTables, times, y_out, *, status: int = 0,
                          min_moment_eigenvalue=min_h)
 
 
-def check_tol(name: str, value) -> float:
-    """``value`` as a float if finite and > 0, else the project's range error."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise range_error(name, value, "-", "(0, inf)")
-    return float(value)
-
-
-def check_scales(scales, n: int) -> np.ndarray:
-    """State scales as a positive finite (n,) array, else the project's range error."""
-    s = np.asarray(scales, dtype=float)
-    if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
-        raise range_error("scales", scales, "units of the states", f"{n} finite values > 0")
-    return s
-
-
 def integrate_scipy(tables: ClosureTables, coef_fn: Callable, cuts, z0, times, rtol, atol_v,
                     scipy_method: str = "DOP853") -> tuple[np.ndarray, str | None, int]:
     """solve_ivp on the compiled rate kernel, piece by piece between ``cuts``.
@@ -272,13 +255,14 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
         ``route`` is ``f"cumulant{K}"``, ``params`` None.
     """
     n = tables.n
-    if integrator not in INTEGRATORS:
-        raise range_error("integrator", integrator, "-", "one of 'compiled', 'scipy'")
-    rtol, atol = check_tol("rtol", rtol), check_tol("atol", atol)
+    choice("integrator", integrator, INTEGRATORS)
+    rtol, atol = positive("rtol", rtol), positive("atol", atol)
+    max_steps = integer("max_steps", max_steps, lo=1)
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
         raise range_error("times", times, "s", "a non-empty increasing 1-d array")
-    scales = np.ones(n) if scales is None else check_scales(scales, n)
+    scales = np.ones(n) if scales is None else positive_array("scales", scales, (n,),
+                                                              "units of the states")
     labels = tuple(labels) if labels is not None else tuple(f"y{i}" for i in range(n))
     if z0 is None:
         z0 = tables.gaussian_state(np.zeros(n) if mean0 is None else mean0,
@@ -303,7 +287,7 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
         coef_fn = lambda t, piece: c  # noqa: E731
         if integrator == "compiled":
             y_out, status, t_r, n_acc, n_rhs = _run_fixed(
-                c, cuts, z0, times, rtol, atol_v, int(max_steps), tables.kernel_args(),
+                c, cuts, z0, times, rtol, atol_v, max_steps, tables.kernel_args(),
                 tables.work_arrays())
             return assemble_result(tables, times, y_out, status=int(status), t_reached=t_r,
                                    n_steps=n_acc, n_rhs=n_rhs, integrator="compiled", **common)

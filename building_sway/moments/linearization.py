@@ -57,8 +57,9 @@ from .el_kernels import (
     closed_form_moments_into,
 )
 from ..errors import ParameterError
-from ..params import Parameters, range_error
+from ..params import Parameters
 from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
+from ..validation import choice, integer, positive, range_error, resolve_times
 
 __all__ = [
     "ROUTES",
@@ -408,17 +409,6 @@ def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarr
     return hook
 
 
-def _check_choice(name, value, choices):
-    if value not in choices:
-        raise range_error(name, value, "-", "one of " + ", ".join(repr(c) for c in choices))
-
-
-def _check_tol(name, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise range_error(name, value, "-", "(0, inf)")
-    return float(value)
-
-
 def equivalent_linearization(params: Parameters | None = None, *, t_end: float = 60.0,
                              dt_output: float = 0.05, times=None, route: str = "auto",
                              method: str = "compiled", rtol: float = DEFAULT_RTOL,
@@ -471,16 +461,15 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
         ``success=False`` (with the message) if the integration failed or a covariance lost
         positive semi-definiteness beyond the integration tolerance (:data:`PSD_SAFETY`).
     """
-    from ..deterministic import resolve_times
-
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise range_error("params", params, "-", "a building_sway.params.Parameters")
-    _check_choice("route", route, ROUTES)
-    _check_choice("method", method, METHODS)
-    _check_choice("rule", rule, tuple(gaussian.RULES))
-    rtol = _check_tol("rtol", rtol)
-    atol = _check_tol("atol", atol)
+    choice("route", route, ROUTES)
+    choice("method", method, METHODS)
+    choice("rule", rule, tuple(gaussian.RULES))
+    rtol = positive("rtol", rtol)
+    atol = positive("atol", atol)
+    max_steps = integer("max_steps", max_steps, lo=1)
     n_modes = params.rope.n_modes
     if route == "auto":
         route = "closed_form" if n_modes == 1 else "cubature"
@@ -521,10 +510,10 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     atol_v = np.full(z0.size, atol)
     if route == "closed_form":
         means, covs, status, t_reached, n_steps, n_rhs = _run_closed(
-            consts, d, pieces, z0, times, rtol, atol_v, int(max_steps))
+            consts, d, pieces, z0, times, rtol, atol_v, max_steps)
     else:
         means, covs, status, t_reached, n_steps, n_rhs = _run_cubature(
-            consts, n_modes, d, pieces, z0, times, rtol, atol_v, int(max_steps), unit_points,
+            consts, n_modes, d, pieces, z0, times, rtol, atol_v, max_steps, unit_points,
             weights)
     ok = status == 0
     message = ode.STATUS_MESSAGES[int(status)]

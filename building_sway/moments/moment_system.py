@@ -46,6 +46,7 @@ from ..errors import ParameterError
 from .polydrift import PolynomialDrift, monomial_values_into
 
 from ..jit import jitable
+from ..validation import integer
 
 __all__ = ["MAX_ORDER", "ClosureTables", "build_tables", "closure_rates_into",
            "closure_rates_packed", "closure_rates"]
@@ -190,10 +191,7 @@ def build_tables(drift: PolynomialDrift, order: int, diffusion_matrix) -> Closur
           chat[slot] F[fa] F[fb]; ``t3_*``: rate[row] += factor F[f] (diffusion, D folded in).
     """
     n = drift.n_states
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not (
-            2 <= order <= MAX_ORDER):
-        raise ParameterError(f"order = {order!r} is invalid; valid range: an integer in "
-                             f"[2, {MAX_ORDER}]")
+    order = integer("order", order, lo=2, hi=MAX_ORDER)
     D = np.asarray(diffusion_matrix, dtype=float)
     if D.shape != (n, n) or not np.all(np.isfinite(D)):
         raise ParameterError(f"diffusion_matrix has shape {D.shape}; expected finite ({n}, {n})")
