@@ -67,7 +67,7 @@ from .. import model, profile as travel_profile, sway
 from .engine import DEFAULT_ATOL, DEFAULT_RTOL, INTEGRATORS
 from .closure_result import ClosureResult
 from .linearization import MomentResult
-from .moment_system import ClosureTables, build_tables, closure_rates_packed
+from .moment_system import ClosureTables, build_tables, closure_rates_into
 from ..params import Parameters
 from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
 from ..validation import choice, integer, positive, positive_array, range_error, resolve_times
@@ -134,7 +134,7 @@ def _rhs_model(t, z, args, out):
         car_frame.extended_coefficients_into(consts, n_modes, L, V, a, coef, work_c)
     else:
         model.coefficients_into(consts, n_modes, L, V, a, coef)
-    closure_rates_packed(z, coef, tabs, work, out)
+    closure_rates_into(z, coef, tabs, work, out)
 
 
 @numba.njit(cache=True)
@@ -272,22 +272,19 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
             return c
 
         cuts = np.append(pieces[:, 0], pieces[-1, 1])
-        y_out, failure, n_rhs = closure_engine.integrate_scipy(tables, coef_fn, cuts, z0,
-                                                               times, rtol, atol_v)
-        status, t_r, n_acc = 0, float(cuts[-1]), 0
+        outcome = closure_engine.integrate_scipy(tables, coef_fn, cuts, z0, times, rtol, atol_v)
     else:
-        failure = None
-        y_out, status, t_r, n_acc, n_rhs = _run_model(
+        outcome = closure_engine.IntegrationOutcome(*_run_model(
             consts, n_modes, extended, n_coef, pieces, z0, times, rtol, atol_v, max_steps,
-            tables.kernel_args(), tables.work_arrays())
+            tables.kernel_args(), tables.work_arrays()))
     original = None
-    if extended and failure is None and status == 0:
-        original = _to_original(tables, params, pieces, times, y_out, alpha)
-    return closure_engine.assemble_result(
-        tables, times, y_out, status=int(status), t_reached=t_r, n_steps=n_acc, n_rhs=n_rhs,
-        failure=failure, labels=labels, moment_labels=moment_labels, params=params,
-        route=method, integrator=integrator, rtol=rtol, atol=atol, scales=scales,
-        coordinates=coordinates, original=original)
+    if extended and outcome.failure is None and outcome.status == 0:
+        original = _to_original(tables, params, pieces, times, outcome.y_out, alpha)
+    setup = closure_engine.ClosureSetup(tables, times, tuple(labels), method, integrator, rtol,
+                                        atol, scales, params=params,
+                                        moment_labels=tuple(moment_labels),
+                                        coordinates=coordinates)
+    return closure_engine.assemble_result(setup, outcome, original)
 
 
 def linearize_moments(params: Parameters | None = None, method: str = "gaussian", **kwargs

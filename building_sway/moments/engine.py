@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Callable, Sequence
+from dataclasses import dataclass
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -31,13 +32,14 @@ from .. import jit
 from . import moment_system, ode, polydrift
 from .closure_result import ClosureResult, first_covariance_failure, realizability
 from ..errors import IntegrationError
-from .moment_system import ClosureTables, build_tables, closure_rates_packed
+from .moment_system import ClosureTables, build_tables, closure_rates_into
 from ..validation import choice, integer, positive, positive_array, range_error
 
 numba = jit.require_numba()
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rates", "atol_vector",
-           "assemble_result", "integrate_scipy", "integrate_closure", "stationary_closure"]
+           "ClosureSetup", "IntegrationOutcome", "assemble_result", "integrate_scipy",
+           "integrate_closure", "stationary_closure"]
 
 #: Default tolerances (mixed norm; atol relative to the state scales). On the paper's case,
 #: tightening both 100x changes the mean and variance curves by < 1e-6 of their peaks
@@ -73,7 +75,7 @@ def closure_tables(kernel: Callable, n_states: int, n_coef: int, diffusion, *,
 # --- compiled kernels ----------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _rates_compiled(z, coef, tabs, work, out):
-    closure_rates_packed(z, coef, tabs, work, out)
+    closure_rates_into(z, coef, tabs, work, out)
 
 
 def rates(tables: ClosureTables, z, coef) -> np.ndarray:
@@ -92,7 +94,7 @@ def rates(tables: ClosureTables, z, coef) -> np.ndarray:
 def _rhs_fixed(t, z, args, out):
     """Closed moment rates with constant coefficients."""
     coef, tabs, work = args
-    closure_rates_packed(z, coef, tabs, work, out)
+    closure_rates_into(z, coef, tabs, work, out)
 
 
 @numba.njit(cache=True)
@@ -131,25 +133,78 @@ def _covariances(tables: ClosureTables, y_out: np.ndarray) -> np.ndarray:
     return covs
 
 
-def assemble_result(tables: ClosureTables, times, y_out, *, status: int = 0,
-                    t_reached: float = math.nan, n_steps: int = 0, n_rhs: int = 0,
-                    failure: str | None = None, labels, moment_labels=None, params=None,
-                    route: str, integrator: str, rtol: float, atol: float, scales,
-                    coordinates: str = "original", original=None) -> ClosureResult:
-    """The checked :class:`ClosureResult` of the output rows ``y_out`` (n_t, tables.size).
+@dataclass(frozen=True)
+class ClosureSetup:
+    """What a closure run integrates and how: the inputs of its :class:`ClosureResult`.
+
+    Attributes
+    ----------
+    tables : ClosureTables
+        The closed moment equations.
+    times : ndarray (n_t,)
+        Output times [s].
+    labels : tuple of str
+        State names of the model's coordinates (of ``means`` / ``covariances``).
+    method : str
+        ``f"cumulant{K}"``.
+    integrator : str
+        ``"compiled"`` or ``"scipy"``.
+    rtol, atol : float
+        Tolerances (``atol`` relative to ``scales``).
+    scales : ndarray (n,)
+        State scales s_k [units of the closure's states].
+    params : Parameters or None
+        The model parameters (None for a generic system).
+    moment_labels : tuple of str or None
+        Names of the closure's coordinates (None: ``labels``).
+    coordinates : str
+        ``"original"`` or ``"quasi_static"``.
+    """
+
+    tables: ClosureTables
+    times: np.ndarray
+    labels: tuple
+    method: str
+    integrator: str
+    rtol: float
+    atol: float
+    scales: np.ndarray
+    params: object = None
+    moment_labels: tuple | None = None
+    coordinates: str = "original"
+
+
+class IntegrationOutcome(NamedTuple):
+    """How an integration ended; the compiled drivers return the first five fields in this
+    order (:func:`building_sway.moments.ode.dopri5_pieces`)."""
+
+    y_out: np.ndarray  # (n_t, tables.size) output rows, nan where not reached
+    status: int = 0  # ode.STATUS_MESSAGES
+    t_reached: float = math.nan  # [s]
+    n_steps: int = 0  # accepted steps (compiled integrator)
+    n_rhs: int = 0  # right-hand-side evaluations
+    failure: str | None = None  # the message of a failed scipy integration
+
+
+def assemble_result(setup: ClosureSetup, outcome: IntegrationOutcome, original=None
+                    ) -> ClosureResult:
+    """The checked :class:`ClosureResult` of an integration's ``outcome``.
 
     ``original``: optional (means, covariances) in the model's coordinates when the closure
     ran in other ones (they are then what ``means`` / ``covariances`` report, and are checked
-    too). ``failure`` / ``status`` describe an integration that stopped early.
+    too).
     """
+    tables, times, labels, scales = setup.tables, setup.times, setup.labels, setup.scales
+    y_out, status, failure = outcome.y_out, outcome.status, outcome.failure
     n = tables.n
-    moment_labels = tuple(labels if moment_labels is None else moment_labels)
+    moment_labels = tuple(labels if setup.moment_labels is None else setup.moment_labels)
     ok = status == 0 and failure is None
     if failure is not None:
         message = failure
     elif status != 0:
-        message = (f"{integrator} Dormand-Prince failed at t = {t_reached:.6g} s: "
-                   f"{ode.STATUS_MESSAGES[int(status)]} (the closure blew up or is too stiff)")
+        message = (f"{setup.integrator} Dormand-Prince failed at t = {outcome.t_reached:.6g} "
+                   f"s: {ode.STATUS_MESSAGES[int(status)]} (the closure blew up or is too "
+                   f"stiff)")
     else:
         message = "integration successful"
     closure_covs = _covariances(tables, y_out)
@@ -170,10 +225,11 @@ def assemble_result(tables: ClosureTables, times, y_out, *, status: int = 0,
                             f"from t = {unreal:.6g} s (scaled moment-matrix eigenvalue down "
                             f"to {min_h:.3g})")
     return ClosureResult(times=times, labels=tuple(labels), means=means, covariances=covs,
-                         params=params, route=route, method=integrator, success=bool(ok),
-                         message=message, rtol=float(rtol), atol=float(atol), B=None,
-                         n_rhs=int(n_rhs), n_steps=int(n_steps), order=tables.order,
-                         coordinates=coordinates, moment_labels=moment_labels,
+                         params=setup.params, route=setup.method, method=setup.integrator,
+                         success=bool(ok), message=message, rtol=float(setup.rtol),
+                         atol=float(setup.atol), B=None, n_rhs=int(outcome.n_rhs),
+                         n_steps=int(outcome.n_steps), order=tables.order,
+                         coordinates=setup.coordinates, moment_labels=moment_labels,
                          monomials=tables.monomials, central_moments=y_out[:, n:].copy(),
                          closure_means=y_out[:, :n].copy(),
                          scales=np.asarray(scales, dtype=float), unrealizable_time=unreal,
@@ -181,17 +237,18 @@ def assemble_result(tables: ClosureTables, times, y_out, *, status: int = 0,
 
 
 def integrate_scipy(tables: ClosureTables, coef_fn: Callable, cuts, z0, times, rtol, atol_v,
-                    scipy_method: str = "DOP853") -> tuple[np.ndarray, str | None, int]:
+                    scipy_method: str = "DOP853") -> IntegrationOutcome:
     """solve_ivp on the compiled rate kernel, piece by piece between ``cuts``.
 
-    ``coef_fn(t, piece) -> coef``. Returns (output rows, failure message or None, n_rhs).
+    ``coef_fn(t, piece) -> coef``. Returns the outcome (``failure`` the message of a failed
+    piece, ``n_steps`` 0).
     """
     from scipy.integrate import solve_ivp
 
     tabs, work = tables.kernel_args(), tables.work_arrays()
     out = np.full((times.size, tables.size), np.nan)
     z = np.asarray(z0, dtype=float).copy()
-    n_rhs, failure = 0, None
+    n_rhs, failure, t_reached = 0, None, float(cuts[0])
     for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
         def rhs(t, zz, piece=piece):
             dz = np.empty(tables.size)
@@ -206,13 +263,14 @@ def integrate_scipy(tables: ClosureTables, coef_fn: Callable, cuts, z0, times, r
         sol = solve_ivp(rhs, (a, b), z, method=scipy_method, rtol=rtol, atol=atol_v,
                         t_eval=t_eval)
         n_rhs += sol.nfev
+        t_reached = float(sol.t[-1])
         if not sol.success:
             failure = (f"scipy {scipy_method} failed at t = {sol.t[-1]:.6g} s: {sol.message} "
                        f"(the closure blew up or is too stiff)")
             break
         out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
         z = sol.y[:, -1]
-    return out, failure, n_rhs
+    return IntegrationOutcome(out, t_reached=t_reached, n_rhs=n_rhs, failure=failure)
 
 
 def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=None, z0=None,
@@ -273,8 +331,8 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
     t0, t1 = float(times[0]), float(times[-1])
     cuts = np.array([t0] + sorted(float(b) for b in breakpoints if t0 < b < t1) + [t1])
     atol_v = atol_vector(tables, scales, atol)
-    common = dict(labels=labels, route=f"cumulant{tables.order}", rtol=rtol, atol=atol,
-                  scales=scales)
+    setup = ClosureSetup(tables, times, labels, f"cumulant{tables.order}", integrator, rtol,
+                         atol, scales)
     if callable(coef):
         if integrator != "scipy":
             raise range_error("coef", coef, "-", "an array with integrator='compiled'; a "
@@ -286,15 +344,11 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
             raise range_error("coef", c.shape, "-", f"shape ({tables.drift.n_coef},)")
         coef_fn = lambda t, piece: c  # noqa: E731
         if integrator == "compiled":
-            y_out, status, t_r, n_acc, n_rhs = _run_fixed(
+            return assemble_result(setup, IntegrationOutcome(*_run_fixed(
                 c, cuts, z0, times, rtol, atol_v, max_steps, tables.kernel_args(),
-                tables.work_arrays())
-            return assemble_result(tables, times, y_out, status=int(status), t_reached=t_r,
-                                   n_steps=n_acc, n_rhs=n_rhs, integrator="compiled", **common)
-    y_out, failure, n_rhs = integrate_scipy(tables, coef_fn, cuts, z0, times, rtol, atol_v,
-                                            scipy_method)
-    return assemble_result(tables, times, y_out, failure=failure, n_rhs=n_rhs,
-                           integrator="scipy", **common)
+                tables.work_arrays())))
+    return assemble_result(setup, integrate_scipy(tables, coef_fn, cuts, z0, times, rtol,
+                                                  atol_v, scipy_method))
 
 
 def stationary_closure(tables: ClosureTables, coef, z_guess, *, xtol: float = 1e-13

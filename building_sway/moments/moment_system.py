@@ -38,6 +38,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 from itertools import product
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,8 +49,8 @@ from .polydrift import PolynomialDrift, monomial_values_into
 from ..jit import jitable
 from ..validation import integer
 
-__all__ = ["MAX_ORDER", "ClosureTables", "build_tables", "closure_rates_into",
-           "closure_rates_packed", "closure_rates"]
+__all__ = ["MAX_ORDER", "ClosureTables", "KernelTables", "KernelWork", "build_tables",
+           "closure_rates_into", "closure_rates"]
 
 #: Largest closure order supported (the tables grow like C(n + K + 2, K + 2)).
 MAX_ORDER = 6
@@ -75,6 +76,48 @@ def _binom_multi(gamma: tuple[int, ...], beta: tuple[int, ...]) -> float:
     for k in set(gamma):
         f *= math.comb(gamma.count(k), beta.count(k))
     return float(f)
+
+
+class KernelTables(NamedTuple):
+    """The index tables of (M.1)-(M.2) as :func:`closure_rates_into` reads them (arrays
+    documented in :func:`build_tables`; a named tuple, so compiled code takes it too)."""
+
+    term_slot: np.ndarray
+    term_factor: np.ndarray
+    term_coef: np.ndarray
+    sh_src: np.ndarray
+    sh_dst: np.ndarray
+    sh_factor: np.ndarray
+    sh_mu: np.ndarray
+    ka_dst: np.ndarray
+    ka_factor: np.ndarray
+    ka_src: np.ndarray
+    ka_seg: np.ndarray
+    cl_dst: np.ndarray
+    cl_factor: np.ndarray
+    cl_src: np.ndarray
+    cl_seg: np.ndarray
+    t1_row: np.ndarray
+    t1_slot: np.ndarray
+    t1_f: np.ndarray
+    t1_factor: np.ndarray
+    t2_row: np.ndarray
+    t2_slot: np.ndarray
+    t2_fa: np.ndarray
+    t2_fb: np.ndarray
+    t2_factor: np.ndarray
+    t3_row: np.ndarray
+    t3_f: np.ndarray
+    t3_factor: np.ndarray
+
+
+class KernelWork(NamedTuple):
+    """Scratch arrays of :func:`closure_rates_into` (:meth:`ClosureTables.work_arrays`)."""
+
+    a_val: np.ndarray  # (n_slots,) monomial coefficients a_{i,gamma}(coef)
+    chat: np.ndarray  # (n_shift,) coefficients re-expanded about the mean
+    F: np.ndarray  # (1 + m + n_closure,) moment vector [1, state moments, closure moments]
+    kap: np.ndarray  # (m,) cumulants of the state monomials
 
 
 @dataclass(frozen=True)
@@ -115,22 +158,20 @@ class ClosureTables:
         """Position in z of each state monomial (orders 2..K)."""
         return {m: self.n + k for k, m in enumerate(self.monomials)}
 
-    def kernel_args(self) -> tuple:
-        """The table arrays in the argument order of :func:`closure_rates_into`."""
-        a = self.arrays
-        return (a["term_slot"], a["term_factor"], a["term_coef"], a["sh_src"], a["sh_dst"],
-                a["sh_factor"], a["sh_mu"], a["ka_dst"], a["ka_factor"], a["ka_src"],
-                a["ka_seg"], a["cl_dst"], a["cl_factor"], a["cl_src"], a["cl_seg"],
-                a["t1_row"], a["t1_slot"],
-                a["t1_f"], a["t1_factor"], a["t2_row"], a["t2_slot"], a["t2_fa"], a["t2_fb"],
-                a["t2_factor"], a["t3_row"], a["t3_f"], a["t3_factor"])
+    @functools.cached_property
+    def _kernel_tables(self) -> KernelTables:
+        return KernelTables(**{name: self.arrays[name] for name in KernelTables._fields})
 
-    def work_arrays(self) -> tuple:
-        """Scratch arrays (monomial values, shifted coefficients, F, kappa) for the kernel."""
-        a = self.arrays
-        return (np.empty(self.drift.n_slots), np.empty(int(a["n_shift"][0])),
-                np.empty(1 + len(self.monomials) + len(self.closure_monomials)),
-                np.empty(len(self.monomials)))
+    def kernel_args(self) -> KernelTables:
+        """The tables as :func:`closure_rates_into` takes them."""
+        return self._kernel_tables
+
+    def work_arrays(self) -> KernelWork:
+        """Fresh scratch arrays for :func:`closure_rates_into`."""
+        return KernelWork(a_val=np.empty(self.drift.n_slots),
+                          chat=np.empty(int(self.arrays["n_shift"][0])),
+                          F=np.empty(1 + len(self.monomials) + len(self.closure_monomials)),
+                          kap=np.empty(len(self.monomials)))
 
     def central_moment(self, z_out, mono: tuple[int, ...]) -> np.ndarray:
         """E[Z^mono] for rows ``z_out`` (..., size) of states: a state column for order <= K,
@@ -364,10 +405,7 @@ def _sum_products(dst, factor, src, seg, vals, out):
 
 
 @jitable
-def closure_rates_into(z, coef, term_slot, term_factor, term_coef, sh_src, sh_dst, sh_factor,
-                       sh_mu, ka_dst, ka_factor, ka_src, ka_seg, cl_dst, cl_factor, cl_src,
-                       cl_seg, t1_row, t1_slot, t1_f, t1_factor, t2_row, t2_slot, t2_fa, t2_fb,
-                       t2_factor, t3_row, t3_f, t3_factor, a_val, chat, F, kap, out):
+def closure_rates_into(z, coef, tabs, work, out):
     """dz/dt of the closed moment equations (M.1)-(M.2) at one state ``z``.
 
     Parameters
@@ -376,45 +414,48 @@ def closure_rates_into(z, coef, term_slot, term_factor, term_coef, sh_src, sh_ds
         [mu, central moments of orders 2..K] (units: products of the state's units).
     coef : ndarray (n_coef,)
         Packed drift coefficients at the current time.
-    term_slot .. t3_factor : ndarray
+    tabs : KernelTables
         :meth:`ClosureTables.kernel_args` (documented in :func:`build_tables`).
-    a_val, chat, F, kap : ndarray
+    work : KernelWork
         Scratch (:meth:`ClosureTables.work_arrays`).
     out : ndarray (n + m,)
         Filled with dz/dt.
     """
+    chat, F, kap = work.chat, work.F, work.kap
     m = kap.shape[0]
     n = z.shape[0] - m
     # 1. monomial coefficients a_{i,gamma}(coef)
-    monomial_values_into(coef, term_slot, term_factor, term_coef, a_val)
+    monomial_values_into(coef, tabs.term_slot, tabs.term_factor, tabs.term_coef, work.a_val)
     # 2. re-expand about the mean: chat_{i,beta}
     for s in range(chat.shape[0]):
         chat[s] = 0.0
-    for e in range(sh_src.shape[0]):
-        v = sh_factor[e] * a_val[sh_src[e]]
+    sh_mu = tabs.sh_mu
+    for e in range(tabs.sh_src.shape[0]):
+        v = tabs.sh_factor[e] * work.a_val[tabs.sh_src[e]]
         for w in range(sh_mu.shape[1]):
             k = sh_mu[e, w]
             if k >= 0:
                 v *= z[k]
-        chat[sh_dst[e]] += v
+        chat[tabs.sh_dst[e]] += v
     # 3. moment vector F = [1, state moments, closure moments] via the cumulants kappa
     F[0] = 1.0
     for k in range(m):
         F[1 + k] = z[n + k]
         kap[k] = 0.0
-    _sum_products(ka_dst, ka_factor, ka_src, ka_seg, F, kap)
+    _sum_products(tabs.ka_dst, tabs.ka_factor, tabs.ka_src, tabs.ka_seg, F, kap)
     for k in range(1 + m, F.shape[0]):
         F[k] = 0.0
-    _sum_products(cl_dst, cl_factor, cl_src, cl_seg, kap, F)
+    _sum_products(tabs.cl_dst, tabs.cl_factor, tabs.cl_src, tabs.cl_seg, kap, F)
     # 4. rates
     for r in range(out.shape[0]):
         out[r] = 0.0
-    for e in range(t1_row.shape[0]):
-        out[t1_row[e]] += t1_factor[e] * chat[t1_slot[e]] * F[t1_f[e]]
-    for e in range(t2_row.shape[0]):
-        out[t2_row[e]] -= t2_factor[e] * chat[t2_slot[e]] * F[t2_fa[e]] * F[t2_fb[e]]
-    for e in range(t3_row.shape[0]):
-        out[t3_row[e]] += t3_factor[e] * F[t3_f[e]]
+    for e in range(tabs.t1_row.shape[0]):
+        out[tabs.t1_row[e]] += tabs.t1_factor[e] * chat[tabs.t1_slot[e]] * F[tabs.t1_f[e]]
+    for e in range(tabs.t2_row.shape[0]):
+        out[tabs.t2_row[e]] -= (tabs.t2_factor[e] * chat[tabs.t2_slot[e]] * F[tabs.t2_fa[e]]
+                                * F[tabs.t2_fb[e]])
+    for e in range(tabs.t3_row.shape[0]):
+        out[tabs.t3_row[e]] += tabs.t3_factor[e] * F[tabs.t3_f[e]]
 
 
 def closure_rates(tables: ClosureTables, z, coef) -> np.ndarray:
@@ -424,16 +465,5 @@ def closure_rates(tables: ClosureTables, z, coef) -> np.ndarray:
     if z.shape != (tables.size,):
         raise ParameterError(f"z has shape {z.shape}; expected ({tables.size},)")
     out = np.empty(tables.size)
-    closure_rates_into(z, coef, *tables.kernel_args(), *tables.work_arrays(), out)
+    closure_rates_into(z, coef, tables.kernel_args(), tables.work_arrays(), out)
     return out
-
-
-@jitable
-def closure_rates_packed(z, coef, tabs, work, out):
-    """:func:`closure_rates_into` with the tables and scratch as the tuples of
-    :meth:`ClosureTables.kernel_args` and :meth:`ClosureTables.work_arrays`."""
-    closure_rates_into(z, coef, tabs[0], tabs[1], tabs[2], tabs[3], tabs[4], tabs[5], tabs[6],
-                       tabs[7], tabs[8], tabs[9], tabs[10], tabs[11], tabs[12], tabs[13],
-                       tabs[14], tabs[15], tabs[16], tabs[17], tabs[18], tabs[19], tabs[20],
-                       tabs[21], tabs[22], tabs[23], tabs[24], tabs[25], tabs[26], work[0],
-                       work[1], work[2], work[3], out)
