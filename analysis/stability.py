@@ -28,7 +28,7 @@ __all__ = ["SystemCheck", "StabilityReport", "el_poles", "deterministic_poles",
 
 def el_poles(params: Parameters, times: np.ndarray, *, coefficient_hook=None) -> FrozenPoles:
     """Frozen-time poles of the EL matrix B(t) along the EL solution (Eq. 4.17)."""
-    kw = dict(coefficient_hook=coefficient_hook, method="scipy") if coefficient_hook else {}
+    kw = dict(coefficient_hook=coefficient_hook, integrator="scipy") if coefficient_hook else {}
     res = equivalent_linearization(params, times=times, return_B=True, **kw)
     if not res.success:
         raise RuntimeError(f"equivalent linearization failed: {res.message}")

@@ -82,7 +82,7 @@ def main(argv=None) -> int:
 
     report = {
         "case": "paper: N=1, zeta_f=0.01, 0-60 s, dt_output=0.05 s, route=closed_form, "
-                "method=compiled",
+                "integrator=compiled",
         "rtol": el.DEFAULT_RTOL,
         "atol": el.DEFAULT_ATOL,
         "success": bool(r.success),
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     }
     if args.scipy:
         t0 = time.perf_counter()
-        rs = el.equivalent_linearization(method="scipy", rtol=1e-8, atol=1e-12)
+        rs = el.equivalent_linearization(integrator="scipy", rtol=1e-8, atol=1e-12)
         report["scipy_dop853_rtol1e-8_s"] = time.perf_counter() - t0
         report["scipy_vs_compiled_rel_change"] = el.relative_change(rs, fine)
     print(json.dumps(report, indent=2))

@@ -34,6 +34,7 @@ from building_sway import model, sway
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 from building_sway.profile import Segment, TravelProfile
+from building_sway.results import StatisticsResult
 from linear_reference import exact_linear_moments
 
 P = Parameters()
@@ -435,11 +436,19 @@ def test_original_coordinates_closure_instability_is_reported():
 def test_dispatcher_interface_and_bad_inputs(paper_run):
     g = closure.linearize_moments(P, "gaussian", t_end=2.0)
     c = closure.linearize_moments(P, "cumulant3", t_end=2.0)
-    for res in (g, c):
-        assert isinstance(res, el.MomentResult)
+    s = closure.linearize_moments(P, "gaussian", t_end=2.0, integrator="scipy")
+    for res in (g, c, s):
+        assert isinstance(res, el.MomentResult) and isinstance(res, StatisticsResult)
         assert res.means.shape == (res.times.size, 7)
         assert res.covariances.shape == (res.times.size, 7, 7)
         assert res.variance("uM").shape == res.times.shape
+        assert_allclose(res.std("uM") ** 2, np.maximum(res.variance("uM"), 0.0), rtol=1e-12,
+                        atol=0)
+        assert res.index("uM") == 2
+    # method: what is computed; integrator: how; route: the Gaussian expectations
+    assert (g.method, g.integrator, g.route) == ("gaussian", "compiled", "closed_form")
+    assert (s.method, s.integrator, s.route) == ("gaussian", "scipy", "closed_form")
+    assert (c.method, c.integrator, c.route) == ("cumulant3", "compiled", None)
     assert_allclose(g.times, c.times, rtol=0, atol=0)
     with pytest.raises(ParameterError, match="method"):
         closure.linearize_moments(P, "energy")

@@ -128,7 +128,7 @@ def test_routes_agree_along_paper_trajectory(paper_run):
 
 
 def test_compiled_matches_scipy_reference(paper_run):
-    rs = el.equivalent_linearization(P, method="scipy", t_end=15.0, rtol=1e-11, atol=1e-15)
+    rs = el.equivalent_linearization(P, integrator="scipy", t_end=15.0, rtol=1e-11, atol=1e-15)
     assert rs.success, rs.message
     n = rs.times.size
     for lab in paper_run.labels[:-1]:
@@ -197,7 +197,7 @@ class _FixedLength:
 def test_linear_limit_equals_exact_linear_solution(route):
     length, t_end, h = 60.0, 10.0, 0.05
     hook = el.linear_coefficient_hook(1)
-    r = el.equivalent_linearization(P, t_end=t_end, dt_output=h, route=route, method="scipy",
+    r = el.equivalent_linearization(P, t_end=t_end, dt_output=h, route=route, integrator="scipy",
                                     profile=_FixedLength(length), coefficient_hook=hook,
                                     rtol=1e-11, atol=1e-15)
     assert r.success, r.message
@@ -356,7 +356,7 @@ def test_bad_inputs_raise():
     assert el.equivalent_linearization(P, t_end=1.0, rtol=np.float64(1e-7)).success
     with pytest.raises(ParameterError, match="times"):
         el.equivalent_linearization(P, times=[0.5, 1.0])
-    with pytest.raises(KeyError, match="no state"):
+    with pytest.raises(KeyError, match="'q7'"):
         el.equivalent_linearization(P, t_end=1.0).mean("q7")
     with pytest.raises(ParameterError, match="closed_form"):
         el.linearized_drift(np.zeros(model.n_coefficients(2)), np.zeros(9), np.zeros((9, 9)))

@@ -299,9 +299,8 @@ def linearize_moments(params: Parameters | None = None, method: str = "gaussian"
         (:func:`linearization.equivalent_linearization`); otherwise :func:`moment_closure`.
     **kwargs
         Passed on (``t_end``, ``dt_output``, ``times``, ``rtol``, ``atol``, ``profile``,
-        ``coefficient_hook``, ``max_steps`` for both). ``integrator`` ("compiled" or "scipy")
-        is the Gaussian engine's ``method``. ``route`` is the Gaussian engine's; a closure
-        accepts only None or "auto" (ignored). The other keywords are method-specific
+        ``coefficient_hook``, ``integrator``, ``max_steps`` for both). ``route`` is the
+        Gaussian engine's; a closure accepts only None or "auto" (ignored). The other keywords are method-specific
         (``coordinates``, ``scales`` for the closures; ``rule``, ``return_B`` for "gaussian").
 
     Returns
@@ -313,10 +312,7 @@ def linearize_moments(params: Parameters | None = None, method: str = "gaussian"
     """
     choice("method", method, LINEARIZE_METHODS)
     if method == "gaussian":
-        kw = dict(kwargs)
-        if "integrator" in kw:
-            kw["method"] = kw.pop("integrator")
-        return el.equivalent_linearization(params, **kw)
+        return el.equivalent_linearization(params, **kwargs)
     kw = dict(kwargs)
     route = kw.pop("route", None)
     if route not in (None, "auto"):

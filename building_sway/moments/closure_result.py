@@ -46,8 +46,8 @@ class ClosureResult(MomentResult):
     """Moments of a cumulant-neglect closure.
 
     The fields of :class:`~building_sway.moments.linearization.MomentResult` (``means`` and
-    ``covariances`` in the model's coordinates; ``route`` holds the closure method, e.g.
-    ``"cumulant4"``, ``method`` the integrator, ``B`` is None), and:
+    ``covariances`` in the model's coordinates; ``method`` is the closure, e.g.
+    ``"cumulant4"``, ``route`` and ``B`` are None), and:
 
     Attributes
     ----------

@@ -31,6 +31,7 @@ import numpy as np
 from .. import jit
 from . import moment_system, ode, polydrift
 from .closure_result import ClosureResult, first_covariance_failure, realizability
+from .linearization import INTEGRATORS
 from ..errors import IntegrationError
 from .moment_system import ClosureTables, build_tables, closure_rates_into
 from ..validation import choice, integer, positive, positive_array, range_error
@@ -46,7 +47,6 @@ __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rat
 #: (``bench/closure_bench.py`` reports it as ``rel_accuracy``).
 DEFAULT_RTOL = 1e-7
 DEFAULT_ATOL = 1e-9
-INTEGRATORS = ("compiled", "scipy")
 
 
 def closure_tables(kernel: Callable, n_states: int, n_coef: int, diffusion, *,
@@ -225,7 +225,8 @@ def assemble_result(setup: ClosureSetup, outcome: IntegrationOutcome, original=N
                             f"from t = {unreal:.6g} s (scaled moment-matrix eigenvalue down "
                             f"to {min_h:.3g})")
     return ClosureResult(times=times, labels=tuple(labels), means=means, covariances=covs,
-                         params=setup.params, route=setup.method, method=setup.integrator,
+                         params=setup.params, method=setup.method, route=None,
+                         integrator=setup.integrator,
                          success=bool(ok), message=message, rtol=float(setup.rtol),
                          atol=float(setup.atol), B=None, n_rhs=int(outcome.n_rhs),
                          n_steps=int(outcome.n_steps), order=tables.order,
@@ -310,7 +311,7 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
     Returns
     -------
     ClosureResult
-        ``route`` is ``f"cumulant{K}"``, ``params`` None.
+        ``method`` is ``f"cumulant{K}"``, ``params`` None.
     """
     n = tables.n
     choice("integrator", integrator, INTEGRATORS)

@@ -20,9 +20,9 @@ with the expectations taken under N(mu, P). Two routes compute E[c] and B:
     :func:`model.drift_into` and :func:`model.jacobian_into`.
 
 The cable-car system is integrated over the travel profile and restarted at its breakpoints
-(the coefficients jump there; each piece sees one-sided coefficients). ``method="compiled"``
+(the coefficients jump there; each piece sees one-sided coefficients). ``integrator="compiled"``
 runs the whole adaptive integration in numba (:mod:`building_sway.moments.ode`, cached on disk);
-``method="scipy"`` is the reference path (``scipy.integrate.solve_ivp``, DOP853). The state
+``integrator="scipy"`` is the reference path (``scipy.integrate.solve_ivp``, DOP853). The state
 integrated is [mu, upper triangle of P], so P is symmetric by construction; it is checked
 positive semi-definite at every output time.
 
@@ -59,11 +59,12 @@ from .el_kernels import (
 from ..errors import ParameterError
 from ..params import Parameters
 from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
+from ..results import StatisticsResult
 from ..validation import choice, integer, positive, range_error, resolve_times
 
 __all__ = [
     "ROUTES",
-    "METHODS",
+    "INTEGRATORS",
     "DEFAULT_RTOL",
     "DEFAULT_ATOL",
     "PSD_SAFETY",
@@ -81,7 +82,7 @@ __all__ = [
 ]
 
 ROUTES = ("auto", "closed_form", "cubature")
-METHODS = ("compiled", "scipy")
+INTEGRATORS = ("compiled", "scipy")
 
 #: Default tolerances of the moment integration (mixed error norm of :mod:`building_sway.moments.ode`
 #: on [mean, upper triangle of P]). On the paper's case, tightening both 100x changes every
@@ -100,8 +101,10 @@ PSD_SAFETY = 10.0
 
 # --- result -------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class MomentResult:
-    """Means and covariances of the Gaussian moment equations on an output grid.
+class MomentResult(StatisticsResult):
+    """Means and covariances of moment equations on an output grid (the result protocol of
+    :class:`building_sway.results.StatisticsResult`: ``index``, ``mean``, ``variance``,
+    ``std`` by state label).
 
     Attributes
     ----------
@@ -115,10 +118,14 @@ class MomentResult:
         Cov[Y](t), exactly symmetric (the upper triangle is integrated).
     params : Parameters or None
         The model parameters (None for a generic system).
-    route : str
-        ``"closed_form"``, ``"cubature"`` or ``"generic"``.
     method : str
-        ``"compiled"`` or ``"scipy"``.
+        What was computed: ``"gaussian"`` (equivalent linearization, the Gaussian closure) or
+        ``"cumulant2"``, ``"cumulant3"``, ``"cumulant4"`` (cumulant neglect of that order).
+    route : str or None
+        How the Gaussian expectations were taken: ``"closed_form"``, ``"cubature"`` or
+        ``"generic"``; None for a cumulant-neglect closure.
+    integrator : str
+        How it was integrated: ``"compiled"`` or ``"scipy"``.
     success : bool
         Integration finished and every covariance passed the positive semi-definiteness
         check (:data:`PSD_SAFETY`).
@@ -130,7 +137,7 @@ class MomentResult:
     n_rhs : int
         Right-hand-side evaluations.
     n_steps : int
-        Accepted steps (compiled method; 0 for scipy).
+        Accepted steps (compiled integrator; 0 for scipy).
     """
 
     times: np.ndarray
@@ -138,8 +145,9 @@ class MomentResult:
     means: np.ndarray
     covariances: np.ndarray
     params: Parameters | None
-    route: str
     method: str
+    route: str | None
+    integrator: str
     success: bool
     message: str
     rtol: float
@@ -148,25 +156,15 @@ class MomentResult:
     n_rhs: int = 0
     n_steps: int = 0
 
-    def index(self, label: str) -> int:
-        """Position of a state ``label`` in the state vector."""
-        try:
-            return self.labels.index(label)
-        except ValueError:
-            raise KeyError(f"no state {label!r}; states: {', '.join(self.labels)}") from None
-
-    def mean(self, label: str) -> np.ndarray:
-        """E[label](t), shape (n_t,)."""
-        return self.means[:, self.index(label)]
+    @property
+    def variances(self) -> np.ndarray:
+        """Var[Y](t), shape (n_t, n): the diagonals of :attr:`covariances`."""
+        return np.diagonal(self.covariances, axis1=1, axis2=2)
 
     def variance(self, label: str) -> np.ndarray:
         """Var[label](t), shape (n_t,)."""
         i = self.index(label)
         return self.covariances[:, i, i]
-
-    def std(self, label: str) -> np.ndarray:
-        """Standard deviation of ``label``, shape (n_t,)."""
-        return np.sqrt(np.maximum(self.variance(label), 0.0))
 
     def covariance(self, label_a: str, label_b: str) -> np.ndarray:
         """Cov[label_a, label_b](t), shape (n_t,)."""
@@ -270,8 +268,8 @@ def gaussian_expected_drift(drift: Callable, jacobian: Callable, *, rule: str = 
     return expected_drift
 
 
-def _finish(times, means, covs, labels, params, route, method, ok, message, rtol, atol, n_rhs,
-            n_steps, B=None) -> MomentResult:
+def _finish(times, means, covs, labels, params, route, integrator, ok, message, rtol, atol,
+            n_rhs, n_steps, B=None) -> MomentResult:
     """The result, after the positive semi-definiteness check of every output covariance."""
     if ok:
         if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covs))):
@@ -286,7 +284,8 @@ def _finish(times, means, covs, labels, params, route, method, ok, message, rtol
                            f"(eigenvalues of P from {w[0]:.3g} to {w[-1]:.3g}): beyond the "
                            f"integration tolerance (PSD_SAFETY = {PSD_SAFETY:g})")
     return MomentResult(times=times, labels=tuple(labels), means=means, covariances=covs,
-                        params=params, route=route, method=method, success=bool(ok),
+                        params=params, method="gaussian", route=route,
+                        integrator=integrator, success=bool(ok),
                         message=message, rtol=float(rtol), atol=float(atol), B=B,
                         n_rhs=int(n_rhs), n_steps=int(n_steps))
 
@@ -411,7 +410,7 @@ def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarr
 
 def equivalent_linearization(params: Parameters | None = None, *, t_end: float = 60.0,
                              dt_output: float = 0.05, times=None, route: str = "auto",
-                             method: str = "compiled", rtol: float = DEFAULT_RTOL,
+                             integrator: str = "compiled", rtol: float = DEFAULT_RTOL,
                              atol: float = DEFAULT_ATOL, rule: str = "degree3",
                              profile: TravelProfile | None = None,
                              coefficient_hook: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -435,7 +434,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     route : {"auto", "closed_form", "cubature"}
         E[c] and B from (4.5)/(4.18) (N = 1) or by exact cubature (any N); "auto" picks
         "closed_form" for N = 1.
-    method : {"compiled", "scipy"}
+    integrator : {"compiled", "scipy"}
         numba Dormand-Prince 5(4) (:mod:`building_sway.moments.ode`) or scipy DOP853 (reference).
     rtol, atol : float
         Tolerances of the mixed error norm on the packed state [mean, upper triangle of P]
@@ -449,7 +448,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     coefficient_hook : callable, optional
         Test seam: ``hook(coef) -> coef`` applied to every packed coefficient vector before
         use (e.g. :func:`linear_coefficient_hook`). A Python callable, so it needs
-        ``method="scipy"``.
+        ``integrator="scipy"``.
     return_B : bool
         Also return the equivalent matrix B(t) at the output times.
     max_steps : int
@@ -465,7 +464,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     if not isinstance(params, Parameters):
         raise range_error("params", params, "-", "a building_sway.params.Parameters")
     choice("route", route, ROUTES)
-    choice("method", method, METHODS)
+    choice("integrator", integrator, INTEGRATORS)
     choice("rule", rule, tuple(gaussian.RULES))
     rtol = positive("rtol", rtol)
     atol = positive("atol", atol)
@@ -476,9 +475,9 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     if route == "closed_form" and n_modes != 1:
         raise range_error("route", route, "-", "'cubature' or 'auto' for n_modes > 1",
                           f"the closed form (4.18) is for N = 1, n_modes = {n_modes}")
-    if coefficient_hook is not None and method != "scipy":
+    if coefficient_hook is not None and integrator != "scipy":
         raise range_error("coefficient_hook", coefficient_hook, "-",
-                          "None with method='compiled'; a hook needs method='scipy'")
+                          "None with integrator='compiled'; a hook needs integrator='scipy'")
     times = resolve_times(times, t_end, dt_output)
     profile = TravelProfile(params.profile) if profile is None else profile
     alpha = sway.filter_alpha(params.sway)
@@ -489,7 +488,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     pieces = profile.pieces(float(times[0]), float(times[-1]))
     unit_points, weights = gaussian.unit_rule(len(labels), rule)
 
-    if method == "scipy":
+    if integrator == "scipy":
         n_coef = model.n_coefficients(n_modes)
         fixed_route = route
 
@@ -559,7 +558,7 @@ def el_rel_accuracy(params: Parameters | None = None, *, rtol: float = DEFAULT_R
     """el_rel_accuracy: the largest change of any mean or variance curve, relative to that
     curve's peak, when both tolerances are tightened by ``factor`` (default 100x).
 
-    ``kwargs`` go to :func:`equivalent_linearization` (route, method, t_end, ...).
+    ``kwargs`` go to :func:`equivalent_linearization` (route, integrator, t_end, ...).
     """
     base = equivalent_linearization(params, rtol=rtol, atol=atol, **kwargs)
     fine = equivalent_linearization(params, rtol=rtol / factor, atol=atol / factor, **kwargs)
