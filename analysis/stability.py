@@ -44,7 +44,7 @@ def deterministic_poles(params: Parameters, times: np.ndarray, *,
     prof = TravelProfile(params.profile)
     coef = model.coefficients(params, *prof.evaluate(det.times))
     if coefficient_hook is not None:
-        coef = np.array([coefficient_hook(c) for c in coef])
+        coef = np.array([coefficient_hook(t, c) for t, c in zip(det.times, coef)])
     sw = params.sway
     u = np.stack(model.harmonic_sway(sw.sway_amplitude, sw.omega0, sw.sway_phase,
                                      det.times)[:3], axis=-1)
@@ -137,7 +137,8 @@ def check_stability(params: Parameters, *, t_end: float = 60.0, dt: float = 0.25
         excitation and are only checked for Re < 0).
     systems : 'el' and/or 'det'
     coefficient_hook : callable, optional
-        ``hook(coef) -> coef`` applied to the model coefficients (studies, tests).
+        ``hook(t, coef) -> coef`` applied to the model coefficients at time ``t`` [s]
+        (studies, tests).
     """
     if not (math.isfinite(min_damping) and 0 <= min_damping < 1):
         raise range_error("min_damping", min_damping, "-", "[0, 1)")

@@ -110,7 +110,7 @@ def _kernel():
 def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: float = 0.05,
                         rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
                         x0: np.ndarray | None = None, times: np.ndarray | None = None,
-                        coefficient_hook: Callable[[np.ndarray], np.ndarray] | None = None,
+                        coefficient_hook: Callable[[float, np.ndarray], np.ndarray] | None = None,
                         state_limit: float = 1e4, max_evaluations: int = 2_000_000,
                         ) -> DeterministicResult:
     """Non-linear response to harmonic sway v0 = A0 sin(Omega0 t + phi), Eq. (2.8)/(2.10).
@@ -130,8 +130,8 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
     times : ndarray, optional
         Explicit increasing output times in [0, t_end].
     coefficient_hook : callable, optional
-        ``hook(coef) -> coef`` applied to the packed coefficients (model.coefficients_into)
-        at every evaluation: a seam for tests and studies (e.g. zero the non-linear blocks
+        ``hook(t, coef) -> coef`` applied to the packed coefficients (model.coefficients_into)
+        at every evaluation, ``t`` [s] the time of the evaluation: a seam for tests and studies (e.g. zero the non-linear blocks
         or freeze the length). Uses the uncompiled model core.
     state_limit : float
         The run is declared diverged when any state component exceeds this magnitude
@@ -194,7 +194,7 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
             if coefficient_hook is None:
                 return rhs(t, xx, consts, n, float(L), float(V), float(a), amp, omega, phase,
                            coef, u, np.empty(size))
-            c = coefficient_hook(model.coefficients_into(consts, n, L, V, a, coef.copy()))
+            c = coefficient_hook(t, model.coefficients_into(consts, n, L, V, a, coef.copy()))
             u[:] = model.harmonic_sway(amp, omega, phase, t)[:3]
             return model.mechanical_drift_into(xx, u, c, np.empty(size))
 

@@ -367,7 +367,7 @@ def test_linear_limit_equals_exact_linear_solution(coordinates):
                                profile=_FixedLength(length), coefficient_hook=hook,
                                coordinates=coordinates, rtol=1e-10, atol=1e-12)
     assert r.success, r.message
-    coef = hook(model.coefficients(P, length, 0.0, 0.0, filter_alpha=ALPHA))
+    coef = hook(0.0, model.coefficients(P, length, 0.0, 0.0, filter_alpha=ALPHA))
     A = model.jacobian(np.zeros(7), coef)
     d = model.diffusion(1, ALPHA, P.sway.spectral_level)
     means, covs = exact_linear_moments(A, d, *el.initial_moments(P), h, r.times.size - 1)
@@ -388,7 +388,7 @@ def test_linear_limit_equals_exact_linear_solution(coordinates):
 
 def test_gaussian_initial_moments_stay_gaussian_for_a_linear_system():
     hook = el.linear_coefficient_hook(1)
-    coef = hook(model.coefficients(P, 40.0, 0.0, 0.0, filter_alpha=ALPHA))
+    coef = hook(0.0, model.coefficients(P, 40.0, 0.0, 0.0, filter_alpha=ALPHA))
     tables = closure.cable_car_tables(P, 4, "original")
     rng = np.random.default_rng(7)
     A = rng.normal(size=(7, 7)) * np.array([0.3, 1.0, 0.01, 0.1, 0.2, 0.3, 0.1])

@@ -77,7 +77,7 @@ def _linear_hook(L):
     D, S, KAP, GAM, EPS, B0, B1, B2, ETA, CM, KM, RHO = o[:12]
     for k in (KAP, GAM, EPS, ETA, RHO):
         c[k] = 0.0
-    return (lambda coef: c), c
+    return (lambda t, coef: c), c
 
 
 def test_small_amplitude_fixed_length_exact_forced_response():
@@ -104,6 +104,20 @@ def test_small_amplitude_fixed_length_exact_forced_response():
     assert np.all(res.state("uM") == 0.0)
 
 
+def test_coefficient_hook_is_given_the_time():
+    """``hook(t, coef)``: the time of each evaluation, inside the run."""
+    seen = []
+
+    def hook(t, coef):
+        seen.append(t)
+        return coef
+
+    ref = solve_deterministic(P, t_end=2.0, dt_output=0.5)
+    res = solve_deterministic(P, t_end=2.0, dt_output=0.5, coefficient_hook=hook)
+    assert len(seen) == res.n_rhs and 0.0 <= min(seen) and max(seen) == 2.0
+    assert_allclose(res.states, ref.states, rtol=0, atol=1e-12)
+
+
 def test_n_modes_run():
     res = solve_deterministic(P.replace(n_modes=2), t_end=10.0, dt_output=0.1)
     assert res.success and res.states.shape == (101, 6)
@@ -116,7 +130,7 @@ def test_divergence_is_reported_not_hidden():
     res = solve_deterministic(P, t_end=5.0, x0=[1e8, 0.0, 0.0, 0.0])
     assert not res.success and "near t = 0 s" in res.message
     # negative damping: the response grows until it crosses the state limit
-    unstable = lambda c: c * np.where(np.arange(c.size) == 0, -30.0, 1.0)  # noqa: E731
+    unstable = lambda t, c: c * np.where(np.arange(c.size) == 0, -30.0, 1.0)  # noqa: E731
     res = solve_deterministic(P, t_end=60.0, coefficient_hook=unstable, state_limit=10.0)
     assert not res.success and "exceeded state_limit" in res.message
     assert np.all(np.isnan(res.states[res.times > float(res.message.split("near t = ")[1].split(" s")[0])]))

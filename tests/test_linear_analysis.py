@@ -138,7 +138,7 @@ def test_stability_check_fails_for_negative_damping_and_names_the_interval():
     o = model.coefficient_offsets(1)
     flip = np.ones(model.n_coefficients(1))
     flip[o[0]] = -1.0
-    rep = check_stability(P, dt=0.5, coefficient_hook=lambda c: c * flip)
+    rep = check_stability(P, dt=0.5, coefficient_hook=lambda t, c: c * flip)
     assert not rep.passed
     for c in rep.checks:
         assert c.unstable and c.unstable[0][0] == 0.0

@@ -202,7 +202,7 @@ def test_linear_limit_equals_exact_linear_solution(route):
                                     rtol=1e-11, atol=1e-15)
     assert r.success, r.message
     alpha = sway.filter_alpha(P.sway)
-    coef = hook(model.coefficients(P, length, 0.0, 0.0, filter_alpha=alpha))
+    coef = hook(0.0, model.coefficients(P, length, 0.0, 0.0, filter_alpha=alpha))
     A = model.jacobian(np.zeros(7), coef)
     assert_allclose(model.drift(np.arange(7.0), coef), A @ np.arange(7.0), rtol=1e-13,
                     atol=1e-13)  # the hooked drift is linear
@@ -335,6 +335,21 @@ def test_dopri5_reports_too_many_steps():
     assert ode.STATUS_MESSAGES[1].startswith("too many steps")
     r = el.equivalent_linearization(P, t_end=5.0, max_steps=10)
     assert not r.success and "too many steps" in r.message
+
+
+def test_coefficient_hook_is_given_the_time():
+    """``hook(t, coef)`` on the scipy path: the time of each evaluation, inside the run."""
+    seen = []
+
+    def hook(t, coef):
+        seen.append(t)
+        return coef
+
+    r = el.equivalent_linearization(P, t_end=2.0, integrator="scipy", coefficient_hook=hook,
+                                    rtol=1e-9, atol=1e-13)
+    ref = el.equivalent_linearization(P, t_end=2.0, integrator="scipy", rtol=1e-9, atol=1e-13)
+    assert r.success and len(seen) == r.n_rhs and 0.0 <= min(seen) and max(seen) == 2.0
+    assert np.array_equal(r.covariances, ref.covariances)
 
 
 # --- validation ---------------------------------------------------------------------------------

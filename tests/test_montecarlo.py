@@ -156,7 +156,7 @@ def test_diverging_samples_are_reported_with_time_and_sample():
     # the rope's cubic terms the state overflows within a fraction of a second
     km = model.coefficient_offsets(1)[10]
 
-    def unstable(stage, coef):
+    def unstable(t, coef):
         coef[..., km] = -1e4
         return coef
 
@@ -196,7 +196,7 @@ def _frozen_linear(params, length):
     D, S, KAP, GAM, EPS, B0, B1, B2, ETA, CM, KM, RHO, F1, F2, ALPHA = model.coefficient_offsets(n)
     for start, size in ((KAP, n * n), (GAM, n), (EPS, n), (ETA, n), (RHO, 1)):
         c[start:start + size] = 0.0
-    return c, lambda stage, coef: np.broadcast_to(c, coef.shape).copy()
+    return c, lambda t, coef: np.broadcast_to(c, coef.shape).copy()
 
 
 def _exact_linear_moments(B, d, y0, step, n_out):

@@ -117,8 +117,8 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
     samples = car_frame.extended_coefficients(params, L, V, a, filter_alpha=alpha)
     if coefficient_hook is not None:
         nc = model.n_coefficients(n_modes)
-        for c in samples:
-            c[:nc] = np.asarray(coefficient_hook(c[:nc].copy()), dtype=float)
+        for t_k, c in zip(t, samples):
+            c[:nc] = np.asarray(coefficient_hook(t_k, c[:nc].copy()), dtype=float)
     drift = car_frame.transformed_drift(n_modes).pruned(samples)
     return build_tables(drift, order, np.outer(d, d))
 
@@ -180,7 +180,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                    coordinates: str = "quasi_static", integrator: str = "compiled",
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, scales=None,
                    profile: TravelProfile | None = None,
-                   coefficient_hook: Callable[[np.ndarray], np.ndarray] | None = None,
+                   coefficient_hook: Callable[[float, np.ndarray], np.ndarray] | None = None,
                    max_steps: int = 5_000_000) -> ClosureResult:
     """Mean, covariance and higher central moments of the cable-car state by moment closure.
 
@@ -212,7 +212,8 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
         Any object with its ``segments`` and ``pieces(t0, t1)``
         (:meth:`building_sway.profile.TravelProfile.pieces`).
     coefficient_hook : callable, optional
-        Test seam ``hook(coef) -> coef`` on the model's packed coefficients (e.g.
+        Test seam ``hook(t, coef) -> coef`` on the model's packed coefficients at time ``t``
+        [s] (e.g.
         :func:`linearization.linear_coefficient_hook`); needs ``integrator="scipy"``. The car
         frame keeps the unhooked a_n, b and their rates (any smooth a_n(t), b(t) give an exact
         change of variables).
@@ -268,7 +269,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                 model.coefficients_into(consts, n_modes, L, V, a, c)
             if coefficient_hook is not None:
                 nc = model.n_coefficients(n_modes)
-                c[:nc] = np.asarray(coefficient_hook(c[:nc].copy()), dtype=float)
+                c[:nc] = np.asarray(coefficient_hook(t, c[:nc].copy()), dtype=float)
             return c
 
         cuts = np.append(pieces[:, 0], pieces[-1, 1])

@@ -385,12 +385,13 @@ def initial_moments(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     return mu0, np.zeros((n, n))
 
 
-def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarray]:
-    """A ``coefficient_hook`` that switches the non-linear terms off.
+def linear_coefficient_hook(n_modes: int = 1) -> Callable[[float, np.ndarray], np.ndarray]:
+    """A ``coefficient_hook`` ``hook(t, coef) -> coef`` that switches the non-linear terms off.
 
     Zeroes the KAP (q^3), GAM (u_M q), EPS (v0^2 q), ETA (q^2 in the car) and RHO (v0^2 in the
-    car) blocks of the packed coefficient vector: the remaining drift is linear, and the
-    moment equations must reproduce the exact linear (Lyapunov / Van Loan) answer.
+    car) blocks of the packed coefficient vector (any leading axes; ``t`` [s] is not used):
+    the remaining drift is linear, and the moment equations must reproduce the exact linear
+    (Lyapunov / Van Loan) answer.
     """
     D, S, KAP, GAM, EPS, B0, B1, B2, ETA, CM, KM, RHO, F1, F2, ALPHA = \
         model.coefficient_offsets(n_modes)
@@ -402,7 +403,7 @@ def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarr
     mask[ETA:ETA + n_modes] = 0.0
     mask[RHO] = 0.0
 
-    def hook(coef: np.ndarray) -> np.ndarray:
+    def hook(t, coef: np.ndarray) -> np.ndarray:
         return coef * mask
 
     return hook
@@ -413,7 +414,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
                              integrator: str = "compiled", rtol: float = DEFAULT_RTOL,
                              atol: float = DEFAULT_ATOL, rule: str = "degree3",
                              profile: TravelProfile | None = None,
-                             coefficient_hook: Callable[[np.ndarray], np.ndarray] | None = None,
+                             coefficient_hook: Callable[[float, np.ndarray], np.ndarray] | None = None,
                              return_B: bool = False, max_steps: int = 2_000_000
                              ) -> MomentResult:
     """Mean and covariance of the cable-car state by equivalent linearization.
@@ -446,8 +447,8 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
         Travel profile (default ``TravelProfile(params.profile)``); any object with its
         ``pieces(t0, t1)`` (:meth:`building_sway.profile.TravelProfile.pieces`) works.
     coefficient_hook : callable, optional
-        Test seam: ``hook(coef) -> coef`` applied to every packed coefficient vector before
-        use (e.g. :func:`linear_coefficient_hook`). A Python callable, so it needs
+        Test seam: ``hook(t, coef) -> coef`` applied to every packed coefficient vector
+        before use, ``t`` [s] the time it is at (e.g. :func:`linear_coefficient_hook`). A Python callable, so it needs
         ``integrator="scipy"``.
     return_B : bool
         Also return the equivalent matrix B(t) at the output times.
@@ -497,7 +498,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
             L, V, a = kinematics(t, row[0], row[2], row[3], row[4])
             coef = model.coefficients_into(consts, n_modes, L, V, a, np.empty(n_coef))
             if coefficient_hook is not None:
-                coef = np.asarray(coefficient_hook(coef), dtype=float)
+                coef = np.asarray(coefficient_hook(t, coef), dtype=float)
             return linearized_drift(coef, mean, cov, route=fixed_route, rule=rule)
 
         return integrate_moments(expected_drift, d, mu0, P0, times,

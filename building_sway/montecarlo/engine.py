@@ -346,8 +346,8 @@ def building_system(params: Parameters, settings: MonteCarloSettings, *,
                     coefficient_hook: Callable | None = None) -> DrivenSystem:
     """The cable-car SDE (3.4)-(3.6) as a :class:`DrivenSystem` (coefficients precomputed).
 
-    ``coefficient_hook(stage_times, coef) -> coef`` (shapes (n_steps, 3) and
-    (n_steps, 3, n_coef)) may replace the coefficients: a test seam, e.g. to switch off the
+    ``coefficient_hook(t, coef) -> coef`` may replace the coefficients, ``t`` [s] the stage
+    times (n_steps, 3) of ``coef`` (n_steps, 3, n_coef): a test seam, e.g. to switch off the
     non-linear blocks (``model.coefficient_offsets``) or to freeze the rope length.
     """
     n = params.rope.n_modes
