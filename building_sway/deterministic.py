@@ -110,7 +110,7 @@ def _kernel():
 def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: float = 0.05,
                         rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
                         x0: np.ndarray | None = None, times: np.ndarray | None = None,
-                        coefficient_hook: Callable[[float, np.ndarray], np.ndarray] | None = None,
+                        coefficient_hook: Callable | None = None,
                         state_limit: float = 1e4, max_evaluations: int = 2_000_000,
                         ) -> DeterministicResult:
     """Non-linear response to harmonic sway v0 = A0 sin(Omega0 t + phi), Eq. (2.8)/(2.10).
@@ -131,8 +131,9 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
         Explicit increasing output times in [0, t_end].
     coefficient_hook : callable, optional
         ``hook(t, coef) -> coef`` applied to the packed coefficients (model.coefficients_into)
-        at every evaluation, ``t`` [s] the time of the evaluation: a seam for tests and studies (e.g. zero the non-linear blocks
-        or freeze the length). Uses the uncompiled model core.
+        at every evaluation, ``t`` [s] the time of the evaluation: a seam for tests and
+        studies (e.g. zero the non-linear blocks or freeze the length). Uses the uncompiled
+        model core.
     state_limit : float
         The run is declared diverged when any state component exceeds this magnitude
         (m or m/s; default 1e4, far beyond any physical rope motion).

@@ -23,10 +23,10 @@ Hsu 1987, J. Appl. Mech. 54, 649-655). The drift's polynomial structure is read 
 ``coordinates``
     ``"quasi_static"`` (default): the closure is applied in the quasi-static car frame of
     :mod:`building_sway.moments.car_frame` (u_M and u_M' measured from the car's quasi-static response
-    to the rope stretching). ``"original"``: in the state (3.5) itself; on the paper's case it
-    tracks Monte Carlo closely until the fourth cumulants of (q, q') grow spuriously after the
-    resonance and the covariance loses positive definiteness at t = 54.5 s
-    (:mod:`building_sway.moments.car_frame` explains why). Means and covariances are always reported
+    to the rope stretching). ``"original"``: in the state (3.5) itself, where the fourth
+    cumulants of (q, q') grow spuriously after the resonance of the paper's case until the
+    covariance loses positive definiteness (reported with its time;
+    :mod:`building_sway.moments.car_frame` explains why). Means and covariances are always reported
     in the model's coordinates (:mod:`building_sway.moments.moment_maps`).
 
 Other linearization criteria: energy-based equivalent linearization (Zhang, Elishakoff &
@@ -38,18 +38,18 @@ gyroscopic coupling C_rn q_n', the time-varying coefficients), so the potential 
 criterion needs would be a modelling choice the paper does not make. The cheap alternative
 criterion offered instead is Gaussian linearization in the car frame (``method="cumulant2"``):
 there the cubic rope hardening cancels exactly against the car's relief of it, which an energy
-criterion could only imitate with one equivalent stiffness. On the paper's case it cuts the
-largest error of Var[q] over 20-60 s from about 440 % (Gaussian EL) to about 19 % at the same
-cost (``bench/closure_vs_mc.py``).
+criterion could only imitate with one equivalent stiffness. The errors of every method against
+Monte Carlo on the paper's case are in BENCHMARKS.md (``bench/closure_vs_mc.py``).
 
-Integration: the compiled Dormand-Prince 5(4) of :mod:`building_sway.moments.ode` with the whole
-right-hand side in numba (coefficients at (L, V, a) of the current profile piece, the
-extended coefficients of the car frame, then :func:`moment_system.closure_rates_into`),
-restarted at the profile breakpoints like the Gaussian engine. ``integrator="scipy"`` is the
-reference (``solve_ivp`` DOP853), needed for a Python ``coefficient_hook``. Tolerances:
-:mod:`building_sway.moments.engine`; state scales default to the peak RMS of each state in a
-Gaussian equivalent-linearization run (a few milliseconds). Checks:
-:mod:`building_sway.moments.closure_result`.
+Integration: :func:`building_sway.moments.ode.dopri5_pieces` over the pieces of the travel
+profile (:meth:`building_sway.profile.TravelProfile.pieces`), like the Gaussian engine, with
+the whole right-hand side in numba (coefficients at (L, V, a) of the current piece, the
+extended coefficients of the car frame, then :func:`moment_system.closure_rates_into`).
+``integrator="scipy"`` is the reference (``solve_ivp`` DOP853), needed for a Python
+``coefficient_hook``. Tolerances: :mod:`building_sway.moments.engine`; state scales default
+to the peak RMS of each state in a Gaussian equivalent-linearization run. Checks:
+:mod:`building_sway.moments.closure_result`. Timings: BENCHMARKS.md
+(``bench/closure_bench.py``).
 """
 
 from __future__ import annotations
@@ -180,7 +180,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                    coordinates: str = "quasi_static", integrator: str = "compiled",
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, scales=None,
                    profile: TravelProfile | None = None,
-                   coefficient_hook: Callable[[float, np.ndarray], np.ndarray] | None = None,
+                   coefficient_hook: Callable | None = None,
                    max_steps: int = 5_000_000) -> ClosureResult:
     """Mean, covariance and higher central moments of the cable-car state by moment closure.
 
@@ -301,8 +301,9 @@ def linearize_moments(params: Parameters | None = None, method: str = "gaussian"
     **kwargs
         Passed on (``t_end``, ``dt_output``, ``times``, ``rtol``, ``atol``, ``profile``,
         ``coefficient_hook``, ``integrator``, ``max_steps`` for both). ``route`` is the
-        Gaussian engine's; a closure accepts only None or "auto" (ignored). The other keywords are method-specific
-        (``coordinates``, ``scales`` for the closures; ``rule``, ``return_B`` for "gaussian").
+        Gaussian engine's; a closure accepts only None or "auto" (ignored). The other
+        keywords are method-specific (``coordinates``, ``scales`` for the closures; ``rule``,
+        ``return_B`` for "gaussian").
 
     Returns
     -------

@@ -5,10 +5,12 @@ For any SDE dY = c(Y; coef) dt + G dW with c polynomial in (Y, coef) and G const
 * :func:`closure_tables` reads the drift's polynomial structure off a kernel
   (:class:`~building_sway.moments.polydrift.PolynomialDrift`) and precomputes the closed moment
   equations (M.1)-(M.2) of :mod:`building_sway.moments.moment_system`;
-* :func:`integrate_closure` integrates them (compiled Dormand-Prince 5(4) of
-  :mod:`building_sway.moments.ode` for constant coefficients, scipy ``solve_ivp`` for coefficients
-  given as a Python function of time), restarting at breakpoints, and returns a checked
-  :class:`~building_sway.moments.closure_result.ClosureResult`;
+* :func:`integrate_closure` integrates them (compiled Dormand-Prince 5(4),
+  :func:`building_sway.moments.ode.dopri5_pieces`, for constant coefficients, scipy
+  ``solve_ivp`` for coefficients given as a Python function of time), restarting at
+  breakpoints, and returns a checked :class:`~building_sway.moments.closure_result.ClosureResult`
+  (:func:`assemble_result`, from the run's :class:`ClosureSetup` and its
+  :class:`IntegrationOutcome`);
 * :func:`stationary_closure` solves dz/dt = 0 for constant coefficients.
 
 Error norm: mixed, ``err_i / (atol_i + rtol |z_i|)`` with ``atol_i = atol * prod_k
@@ -44,7 +46,7 @@ __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rat
 
 #: Default tolerances (mixed norm; atol relative to the state scales). On the paper's case,
 #: tightening both 100x changes the mean and variance curves by < 1e-6 of their peaks
-#: (``bench/closure_bench.py`` reports it as ``rel_accuracy``).
+#: (``bench/closure_bench.py`` reports it as ``rel_accuracy``; figures in BENCHMARKS.md).
 DEFAULT_RTOL = 1e-7
 DEFAULT_ATOL = 1e-9
 

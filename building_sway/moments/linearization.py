@@ -29,13 +29,15 @@ positive semi-definite at every output time.
 Initial state (MODEL.md section 3): rope and car at rest, the filter at v0 = 0,
 v0' = A0 Omega0, X = 0 (:func:`building_sway.sway.initial_state`), zero covariance.
 
-Compiled code: the drivers ``_run_closed`` / ``_run_cubature`` are module-level
-``numba.njit(cache=True)`` functions that inline :func:`building_sway.moments.ode.dopri5` with the
-right-hand side as a global, so they load from numba's disk cache in a new process (about
-0.3 s for the first call instead of several seconds of compilation). Numba keys that cache on
-this file only, although model.py, gaussian.py and ode.py are compiled into it; the caches are
-therefore stamped with a hash of all four files on first use (``_stamp_caches``), so an edit
-to the model recompiles instead of running stale code.
+Compiled code: the drivers of :mod:`building_sway.moments.el_kernels` are module-level
+``numba.njit(cache=True)`` functions that inline
+:func:`building_sway.moments.ode.dopri5_pieces` with the right-hand side as a global, so a
+new process loads them from numba's disk cache instead of compiling them. Numba keys that
+cache on the defining file only, although model.py, profile.py, gaussian.py and ode.py are
+compiled into it; the caches are stamped with a hash of all those files at import
+(:func:`building_sway.jit.stamp_caches`), so an edit to the model recompiles instead of
+running stale code. Timings (warm, first call, scipy): BENCHMARKS.md
+(``bench/el_bench.py``).
 
 Generic systems (any polynomial drift, e.g. the Duffing oscillator) go through
 :func:`integrate_moments` with :func:`gaussian_expected_drift` (scipy; the reference path).
@@ -414,7 +416,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
                              integrator: str = "compiled", rtol: float = DEFAULT_RTOL,
                              atol: float = DEFAULT_ATOL, rule: str = "degree3",
                              profile: TravelProfile | None = None,
-                             coefficient_hook: Callable[[float, np.ndarray], np.ndarray] | None = None,
+                             coefficient_hook: Callable | None = None,
                              return_B: bool = False, max_steps: int = 2_000_000
                              ) -> MomentResult:
     """Mean and covariance of the cable-car state by equivalent linearization.
@@ -448,8 +450,8 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
         ``pieces(t0, t1)`` (:meth:`building_sway.profile.TravelProfile.pieces`) works.
     coefficient_hook : callable, optional
         Test seam: ``hook(t, coef) -> coef`` applied to every packed coefficient vector
-        before use, ``t`` [s] the time it is at (e.g. :func:`linear_coefficient_hook`). A Python callable, so it needs
-        ``integrator="scipy"``.
+        before use, ``t`` [s] the time it is at (e.g. :func:`linear_coefficient_hook`). A
+        Python callable, so it needs ``integrator="scipy"``.
     return_B : bool
         Also return the equivalent matrix B(t) at the output times.
     max_steps : int

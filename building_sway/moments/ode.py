@@ -1,20 +1,33 @@
-"""A compiled adaptive Runge-Kutta integrator (Dormand-Prince 5(4) with dense output).
+"""A compiled adaptive Runge-Kutta integrator (Dormand-Prince 5(4) with dense output) and
+its piecewise driver over the travel profile.
 
-Why not scipy: the moment equations of equivalent linearization are a small system (35
-equations for N = 1) whose compiled right-hand side costs about 0.25 microseconds; scipy's
-``solve_ivp`` spends orders of magnitude more per step in Python (the paper's case: about
-3 s with DOP853 against about 6 ms here). Here the *whole* loop -- stages, error control,
-dense output onto the output grid -- is numba code.
+Why not scipy: the moment equations are small systems (35 equations of equivalent
+linearization for N = 1) whose compiled right-hand side is far cheaper than the Python work
+``scipy.integrate.solve_ivp`` does per step. Here the *whole* loop -- stages, error control,
+dense output onto the output grid, the restarts at the profile's breakpoints -- is numba
+code (the timings against scipy: BENCHMARKS.md, ``bench/el_bench.py --scipy``).
+
+Driving it piece by piece
+-------------------------
+The coefficients jump at the breakpoints of the travel profile (the acceleration switches),
+so every solver restarts there and each piece sees one-sided coefficients.
+:func:`dopri5_pieces` is that loop, once for every engine: before each piece it copies the
+piece's row ``(t_start, t_end, L, V, a)`` (:meth:`building_sway.profile.TravelProfile.pieces`)
+into an array the right-hand side reads through ``args`` and evaluates with
+:func:`building_sway.profile.kinematics`; it carries the state and the step size across
+pieces and stops at the first failure.
 
 How it is compiled and cached
 -----------------------------
-:func:`dopri5` is ``numba.njit(inline="always")`` and takes the right-hand side as its first
-argument. A caller writes a module-level ``@numba.njit(cache=True)`` function that calls
-``dopri5(my_rhs, ...)`` with ``my_rhs`` a *global* jitted function: numba inlines the
-integrator into the caller and resolves ``my_rhs`` statically, so the caller caches on disk
-(a jitted function passed as a run-time *argument* of a cached function, or captured by a
-factory closure, would make numba recompile in every process). :func:`dopri5` can also be
-called directly from Python with any jitted ``rhs`` (compiled per process; for tests).
+:func:`dopri5` and :func:`dopri5_pieces` are ``numba.njit(inline="always")`` and take the
+right-hand side as their first argument. A caller writes a module-level
+``@numba.njit(cache=True)`` function that calls ``dopri5_pieces(my_rhs, ...)`` with
+``my_rhs`` a *global* jitted function: numba inlines the integrator into the caller and
+resolves ``my_rhs`` statically, so the caller caches on disk (a jitted function passed as a
+run-time *argument* of a cached function, or captured by a factory closure, would make numba
+recompile in every process). The caller's disk cache must be stamped with this file too
+(:func:`building_sway.jit.stamp_caches`). :func:`dopri5` can also be called directly from
+Python with any jitted ``rhs`` (compiled per process; for tests).
 
 Method
 ------
