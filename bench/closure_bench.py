@@ -27,38 +27,15 @@ Usage: ``python bench/closure_bench.py [--repeats 10] [--no-mc]``.
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import sys
+import time
+from statistics import median as _median
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy: no spinning BLAS threads
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-_ROOT = Path(__file__).resolve().parents[1]
-if str(_ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(_ROOT))
-sys.path.insert(0, str(_ROOT / "bench"))
-
-from _common import fresh_process_first_call  # noqa: E402
-
-_FIRST_CALL_SNIPPET = """
-import os, time
-os.environ["OPENBLAS_NUM_THREADS"] = "1"
-t0 = time.perf_counter()
-from building_sway.moments import closure
-t1 = time.perf_counter()
-r = closure.moment_closure()
-t2 = time.perf_counter()
-print(t1 - t0, t2 - t1, int(r.success))
-"""
-
-
-def _median(values):
-    v = sorted(values)
-    return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
+# before numpy: one BLAS thread, the checkout on the path
+from _common import cold_and_warm, time_calls, timed_import
 
 
 def main(argv=None) -> int:
@@ -67,26 +44,16 @@ def main(argv=None) -> int:
     ap.add_argument("--no-mc", action="store_true", help="skip the Monte Carlo comparison")
     args = ap.parse_args(argv)
 
-    t0 = time.perf_counter()
+    import_s, (closure, linearization) = timed_import("building_sway.moments.closure",
+                                                      "building_sway.moments.linearization")
     import numpy as np
 
-    from building_sway.moments import closure, linearization
     from building_sway.params import Parameters
-    import_s = time.perf_counter() - t0
 
     params = Parameters()
-    t0 = time.perf_counter()
-    res = closure.moment_closure(params)
-    first_call_s = time.perf_counter() - t0
-    cache_was_warm = first_call_s < 5.0
-    second_import_s, second_first_s = fresh_process_first_call(_FIRST_CALL_SNIPPET)
-
-    walls, cpus = [], []
-    for _ in range(args.repeats):
-        c0, w0 = time.process_time(), time.perf_counter()
-        res = closure.moment_closure(params)
-        walls.append(time.perf_counter() - w0)
-        cpus.append(time.process_time() - c0)
+    timings, res = cold_and_warm(lambda: closure.moment_closure(params), args.repeats,
+                                 dispatcher=closure._run_model,
+                                 module="building_sway.moments.closure", call="moment_closure()")
 
     fine = closure.moment_closure(params, rtol=res.rtol / 100, atol=res.atol / 100,
                                   scales=res.scales)
@@ -97,20 +64,11 @@ def main(argv=None) -> int:
                      ("cumulant2", lambda: closure.moment_closure(params, method="cumulant2")),
                      ("gaussian", lambda: linearization.equivalent_linearization(params))):
         fn()
-        ts = []
-        for _ in range(max(3, args.repeats // 2)):
-            w0 = time.perf_counter()
-            fn()
-            ts.append(time.perf_counter() - w0)
-        others[name] = _median(ts)
+        others[name] = _median(time_calls(fn, max(3, args.repeats // 2))[0])
 
     out = dict(case="paper, N=1, zeta_f=0.01, 0-60 s every 0.05 s, cumulant4, quasi-static "
                     "car frame, compiled",
-               import_s=import_s, first_call_s=first_call_s, cache_was_warm=cache_was_warm,
-               second_process_import_s=second_import_s,
-               second_process_first_call_s=second_first_s,
-               median_s=_median(walls), min_s=min(walls), median_cpu_s=_median(cpus),
-               repeats=args.repeats, success=bool(res.success), message=res.message,
+               import_s=import_s, **timings, success=bool(res.success), message=res.message,
                n_equations=int(len(res.monomials) + len(res.labels)),
                n_steps=int(res.n_steps), n_rhs=int(res.n_rhs), rtol=res.rtol, atol=res.atol,
                rel_accuracy=rel, other_methods_median_s=others)
@@ -127,7 +85,7 @@ def main(argv=None) -> int:
         n_1pct = int(np.ceil(4000 * (rel_se / 0.01) ** 2))
         out.update(mc_4000_s=mc_s, mc_threads=os.cpu_count(), mc_rel_se_var_q=rel_se,
                    mc_samples_for_1pct_se=n_1pct, mc_time_for_1pct_se_s=mc_s * n_1pct / 4000,
-                   speedup_vs_mc_1pct=mc_s * n_1pct / 4000 / _median(walls))
+                   speedup_vs_mc_1pct=mc_s * n_1pct / 4000 / timings["median_s"])
     print(json.dumps(out, indent=2))
     return 0 if res.success else 1
 

@@ -47,6 +47,15 @@ __all__ = ["PolynomialDrift", "monomial_values_into", "monomial_power"]
 _MAX_COEF_FACTORS = 3  # width of the coefficient-product table (a term is prod of <= 3 coef)
 
 
+def _add_term(terms: dict, key, value: float) -> None:
+    """terms[key] += value, dropping the term when the sum is exactly zero."""
+    total = terms.get(key, 0.0) + value
+    if total == 0.0:
+        terms.pop(key, None)
+    else:
+        terms[key] = total
+
+
 class _Poly:
     """Exact sparse polynomial in state symbols y_k and coefficient symbols c_l.
 
@@ -78,11 +87,7 @@ class _Poly:
         o = _Poly.lift(other)
         out = dict(self.terms)
         for k, v in o.terms.items():
-            s = out.get(k, 0.0) + v
-            if s == 0.0:
-                out.pop(k, None)
-            else:
-                out[k] = s
+            _add_term(out, k, v)
         return _Poly(out)
 
     __radd__ = __add__
@@ -104,12 +109,7 @@ class _Poly:
         out: dict = {}
         for (ya, ca), v in self.terms.items():
             for (yb, cb), w in o.terms.items():
-                k = (tuple(sorted(ya + yb)), tuple(sorted(ca + cb)))
-                s = out.get(k, 0.0) + v * w
-                if s == 0.0:
-                    out.pop(k, None)
-                else:
-                    out[k] = s
+                _add_term(out, (tuple(sorted(ya + yb)), tuple(sorted(ca + cb))), v * w)
         return _Poly(out)
 
     __rmul__ = __mul__
