@@ -241,38 +241,26 @@ def assemble_result(setup: ClosureSetup, outcome: IntegrationOutcome, original=N
 
 def integrate_scipy(tables: ClosureTables, coef_fn: Callable, cuts, z0, times, rtol, atol_v,
                     scipy_method: str = "DOP853") -> IntegrationOutcome:
-    """solve_ivp on the compiled rate kernel, piece by piece between ``cuts``.
+    """solve_ivp on the compiled rate kernel, piece by piece between ``cuts``
+    (:func:`building_sway.moments.ode.solve_ivp_pieces`).
 
     ``coef_fn(t, piece) -> coef``. Returns the outcome (``failure`` the message of a failed
     piece, ``n_steps`` 0).
     """
-    from scipy.integrate import solve_ivp
-
     tabs, work = tables.kernel_args(), tables.work_arrays()
     out = np.full((times.size, tables.size), np.nan)
-    z = np.asarray(z0, dtype=float).copy()
-    n_rhs, failure, t_reached = 0, None, float(cuts[0])
-    for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-        def rhs(t, zz, piece=piece):
-            dz = np.empty(tables.size)
-            _rates_compiled(np.ascontiguousarray(zz), np.ascontiguousarray(
-                coef_fn(t, piece), dtype=float), tabs, work, dz)
-            return dz
 
-        sel = (times > a) & (times <= b) if piece > 0 else (times >= a) & (times <= b)
-        t_eval = times[sel]
-        if t_eval.size == 0 or t_eval[-1] != b:
-            t_eval = np.append(t_eval, b)
-        sol = solve_ivp(rhs, (a, b), z, method=scipy_method, rtol=rtol, atol=atol_v,
-                        t_eval=t_eval)
-        n_rhs += sol.nfev
-        t_reached = float(sol.t[-1])
-        if not sol.success:
-            failure = (f"scipy {scipy_method} failed at t = {sol.t[-1]:.6g} s: {sol.message} "
-                       f"(the closure blew up or is too stiff)")
-            break
-        out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
-        z = sol.y[:, -1]
+    def rhs(t, zz, piece):
+        dz = np.empty(tables.size)
+        _rates_compiled(np.ascontiguousarray(zz), np.ascontiguousarray(
+            coef_fn(t, piece), dtype=float), tabs, work, dz)
+        return dz
+
+    n_rhs, t_reached, failure = ode.solve_ivp_pieces(
+        rhs, cuts, np.asarray(z0, dtype=float).copy(), times, out, rtol=rtol, atol=atol_v,
+        method=scipy_method)
+    if failure is not None:
+        failure += " (the closure blew up or is too stiff)"
     return IntegrationOutcome(out, t_reached=t_reached, n_rhs=n_rhs, failure=failure)
 
 

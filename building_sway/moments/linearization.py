@@ -329,8 +329,6 @@ def integrate_moments(expected_drift: Callable, diffusion, mean0, cov0, times, *
     -------
     MomentResult
     """
-    from scipy.integrate import solve_ivp
-
     d = np.asarray(diffusion, dtype=float)
     mean0 = np.asarray(mean0, dtype=float)
     n = mean0.shape[0]
@@ -346,32 +344,23 @@ def integrate_moments(expected_drift: Callable, diffusion, mean0, cov0, times, *
     z = _pack(mean0, 0.5 * (cov0 + cov0.T))
     out = np.full((times.size, z.size), np.nan)
     out[0] = z
-    ok, message, n_rhs = True, "integration successful", 0
     B_out = np.full((times.size, n, n), np.nan) if return_B else None
-    for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-        def rhs(t, zz, piece=piece):
-            mu, P = _unpack(zz, n)
-            ec, B = expected_drift(t, mu, P, piece)
-            dP = B @ P + P @ B.T + dd
-            return np.concatenate([ec, dP[iu]])
 
-        sel = (times > a) & (times <= b) if piece > 0 else (times >= a) & (times <= b)
-        t_eval = times[sel]
-        if t_eval.size == 0 or t_eval[-1] != b:
-            t_eval = np.append(t_eval, b)  # the end state of the piece starts the next one
-        sol = solve_ivp(rhs, (a, b), z, method=scipy_method, rtol=rtol, atol=atol,
-                        t_eval=t_eval)
-        n_rhs += sol.nfev
-        if not sol.success:
-            ok = False
-            message = f"scipy {scipy_method} failed at t = {sol.t[-1]:.6g} s: {sol.message}"
-            break
-        out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
-        z = sol.y[:, -1]
-        if return_B:
-            for i in np.flatnonzero(sel):
-                mu, P = _unpack(out[i], n)
-                B_out[i] = expected_drift(times[i], mu, P, piece)[1]
+    def rhs(t, zz, piece):
+        mu, P = _unpack(zz, n)
+        ec, B = expected_drift(t, mu, P, piece)
+        dP = B @ P + P @ B.T + dd
+        return np.concatenate([ec, dP[iu]])
+
+    def record_B(piece, sel):
+        for i in np.flatnonzero(sel):
+            mu, P = _unpack(out[i], n)
+            B_out[i] = expected_drift(times[i], mu, P, piece)[1]
+
+    n_rhs, _, failure = ode.solve_ivp_pieces(rhs, cuts, z, times, out, rtol=rtol, atol=atol,
+                                             method=scipy_method,
+                                             after_piece=record_B if return_B else None)
+    ok, message = failure is None, failure or "integration successful"
     means, covs = _unpack(out, n)
     return _finish(times, means, covs, labels, params, route, "scipy", ok, message, rtol, atol,
                    n_rhs, 0, B_out)

@@ -15,7 +15,8 @@ so every solver restarts there and each piece sees one-sided coefficients.
 piece's row ``(t_start, t_end, L, V, a)`` (:meth:`building_sway.profile.TravelProfile.pieces`)
 into an array the right-hand side reads through ``args`` and evaluates with
 :func:`building_sway.profile.kinematics`; it carries the state and the step size across
-pieces and stops at the first failure.
+pieces and stops at the first failure. :func:`solve_ivp_pieces` is the same loop over
+scipy's ``solve_ivp`` (the reference paths, and Python right-hand sides).
 
 How it is compiled and cached
 -----------------------------
@@ -52,7 +53,7 @@ from .. import jit
 
 numba = jit.require_numba()
 
-__all__ = ["dopri5", "dopri5_pieces", "STATUS_MESSAGES"]
+__all__ = ["dopri5", "dopri5_pieces", "solve_ivp_pieces", "STATUS_MESSAGES"]
 
 STATUS_MESSAGES = {
     0: "integration successful",
@@ -358,3 +359,64 @@ def dopri5_pieces(rhs, args, piece, pieces, z0, t_out, rtol, atol, max_steps):
         if status != 0:
             break
     return y_out, status, t, n_acc, n_rhs
+
+
+def solve_ivp_pieces(rhs, cuts, z0, times, out, *, rtol, atol, method: str = "DOP853",
+                     after_piece=None) -> tuple[int, float, str | None]:
+    """Integrate y' = rhs(t, y, piece) with ``scipy.integrate.solve_ivp`` piece by piece.
+
+    Piece ``k`` is ``[cuts[k], cuts[k + 1]]`` and starts from the state the previous one ended
+    with; its output rows are the ``times`` it covers (the first piece includes its start, the
+    others their end only: a time on a breakpoint belongs to the piece ending there, as in
+    :func:`dopri5_pieces`). The integration stops at the first failure.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, y, piece) -> dy/dt`` (``piece`` the index of the current piece).
+    cuts : sequence of float
+        Increasing piece boundaries [s], from ``times[0]`` to ``times[-1]``.
+    z0 : ndarray (n,)
+        State at ``cuts[0]``.
+    times : ndarray (n_t,)
+        Increasing output times [s].
+    out : ndarray (n_t, n)
+        Output rows, written in place where a piece succeeds.
+    rtol, atol : float or ndarray
+        ``solve_ivp`` tolerances.
+    method : str
+        ``solve_ivp`` method.
+    after_piece : callable, optional
+        ``after_piece(piece, sel)`` after each successful piece, ``sel`` the boolean mask of
+        the output rows it wrote.
+
+    Returns
+    -------
+    n_rhs : int
+        Right-hand-side evaluations.
+    t_reached : float
+        Time reached [s].
+    failure : str or None
+        ``"scipy <method> failed at t = ... s: <reason>"``, or None on success.
+    """
+    from scipy.integrate import solve_ivp
+
+    z = z0
+    n_rhs, t_reached, failure = 0, float(cuts[0]), None
+    for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
+        sel = (times > a) & (times <= b) if piece > 0 else (times >= a) & (times <= b)
+        t_eval = times[sel]
+        if t_eval.size == 0 or t_eval[-1] != b:
+            t_eval = np.append(t_eval, b)  # the end state of the piece starts the next one
+        sol = solve_ivp(rhs, (a, b), z, method=method, rtol=rtol, atol=atol, t_eval=t_eval,
+                        args=(piece,))
+        n_rhs += sol.nfev
+        t_reached = float(sol.t[-1])
+        if not sol.success:
+            failure = f"scipy {method} failed at t = {sol.t[-1]:.6g} s: {sol.message}"
+            break
+        out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
+        z = sol.y[:, -1]
+        if after_piece is not None:
+            after_piece(piece, sel)
+    return n_rhs, t_reached, failure
