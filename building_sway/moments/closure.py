@@ -140,7 +140,8 @@ def _rhs_model(t, z, args, out):
 @numba.njit(cache=True)
 def _run_model(consts, n_modes, extended, n_coef, pieces, z0, t_out, rtol, atol, max_steps,
                tabs, work):
-    """Integrate over the profile pieces (rows t0, t1, L, V, a); returns the output rows."""
+    """Integrate over the profile pieces (rows t0, t1, L, V, a); returns (output rows,
+    status, time reached, accepted steps, evaluations): an ``engine.IntegrationOutcome``."""
     piece = np.empty(pieces.shape[1])
     args = (consts, n_modes, extended, piece, np.empty(n_coef),
             np.empty(model.n_coefficients(n_modes), dtype=np.complex128), tabs, work)
