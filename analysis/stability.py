@@ -12,12 +12,13 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from building_sway import model
-from building_sway.deterministic import output_grid, solve_deterministic
+from building_sway.deterministic import solve_deterministic
 from building_sway.errors import ParameterError
 from building_sway.moments.linearization import equivalent_linearization
 from building_sway.params import Parameters
 from building_sway.validation import real
 from building_sway.profile import TravelProfile
+from building_sway.validation import output_grid
 
 from .linear import FrozenPoles, frozen_poles, unstable_intervals
 
@@ -27,7 +28,7 @@ __all__ = ["SystemCheck", "StabilityReport", "el_poles", "deterministic_poles",
 
 def el_poles(params: Parameters, times: np.ndarray, *, coefficient_hook=None) -> FrozenPoles:
     """Frozen-time poles of the EL matrix B(t) along the EL solution (Eq. 4.17)."""
-    kw = dict(coefficient_hook=coefficient_hook, method="scipy") if coefficient_hook else {}
+    kw = dict(coefficient_hook=coefficient_hook, integrator="scipy") if coefficient_hook else {}
     res = equivalent_linearization(params, times=times, return_B=True, **kw)
     if not res.success:
         raise RuntimeError(f"equivalent linearization failed: {res.message}")
@@ -43,7 +44,7 @@ def deterministic_poles(params: Parameters, times: np.ndarray, *,
     prof = TravelProfile(params.profile)
     coef = model.coefficients(params, *prof.evaluate(det.times))
     if coefficient_hook is not None:
-        coef = np.array([coefficient_hook(c) for c in coef])
+        coef = np.array([coefficient_hook(t, c) for t, c in zip(det.times, coef)])
     sw = params.sway
     u = np.stack(model.harmonic_sway(sw.sway_amplitude, sw.omega0, sw.sway_phase,
                                      det.times)[:3], axis=-1)
@@ -136,7 +137,8 @@ def check_stability(params: Parameters, *, t_end: float = 60.0, dt: float = 0.25
         excitation and are only checked for Re < 0).
     systems : 'el' and/or 'det'
     coefficient_hook : callable, optional
-        ``hook(coef) -> coef`` applied to the model coefficients (studies, tests).
+        ``hook(t, coef) -> coef`` applied to the model coefficients at time ``t`` [s]
+        (studies, tests).
     """
     real("min_damping", min_damping, lo=0.0, hi=1.0, lo_closed=True)
     if not systems or any(s not in ("el", "det") for s in systems):

@@ -34,6 +34,7 @@ from building_sway import model, sway
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters
 from building_sway.profile import Segment, TravelProfile
+from building_sway.results import StatisticsResult
 from linear_reference import exact_linear_moments
 
 P = Parameters()
@@ -52,6 +53,8 @@ class _FixedLength:
     def __init__(self, length: float):
         self.segments = (Segment(0.0, math.inf, length, 0.0, 0.0),)
         self.breakpoints = ()
+
+    pieces = TravelProfile.pieces
 
 
 def _duffing_into(y, coef, out):
@@ -364,7 +367,7 @@ def test_linear_limit_equals_exact_linear_solution(coordinates):
                                profile=_FixedLength(length), coefficient_hook=hook,
                                coordinates=coordinates, rtol=1e-10, atol=1e-12)
     assert r.success, r.message
-    coef = hook(model.coefficients(P, length, 0.0, 0.0, filter_alpha=ALPHA))
+    coef = hook(0.0, model.coefficients(P, length, 0.0, 0.0, filter_alpha=ALPHA))
     A = model.jacobian(np.zeros(7), coef)
     d = model.diffusion(1, ALPHA, P.sway.spectral_level)
     means, covs = exact_linear_moments(A, d, *el.initial_moments(P), h, r.times.size - 1)
@@ -385,7 +388,7 @@ def test_linear_limit_equals_exact_linear_solution(coordinates):
 
 def test_gaussian_initial_moments_stay_gaussian_for_a_linear_system():
     hook = el.linear_coefficient_hook(1)
-    coef = hook(model.coefficients(P, 40.0, 0.0, 0.0, filter_alpha=ALPHA))
+    coef = hook(0.0, model.coefficients(P, 40.0, 0.0, 0.0, filter_alpha=ALPHA))
     tables = closure.cable_car_tables(P, 4, "original")
     rng = np.random.default_rng(7)
     A = rng.normal(size=(7, 7)) * np.array([0.3, 1.0, 0.01, 0.1, 0.2, 0.3, 0.1])
@@ -433,11 +436,19 @@ def test_original_coordinates_closure_instability_is_reported():
 def test_dispatcher_interface_and_bad_inputs(paper_run):
     g = closure.linearize_moments(P, "gaussian", t_end=2.0)
     c = closure.linearize_moments(P, "cumulant3", t_end=2.0)
-    for res in (g, c):
-        assert isinstance(res, el.MomentResult)
+    s = closure.linearize_moments(P, "gaussian", t_end=2.0, integrator="scipy")
+    for res in (g, c, s):
+        assert isinstance(res, el.MomentResult) and isinstance(res, StatisticsResult)
         assert res.means.shape == (res.times.size, 7)
         assert res.covariances.shape == (res.times.size, 7, 7)
         assert res.variance("uM").shape == res.times.shape
+        assert_allclose(res.std("uM") ** 2, np.maximum(res.variance("uM"), 0.0), rtol=1e-12,
+                        atol=0)
+        assert res.index("uM") == 2
+    # method: what is computed; integrator: how; route: the Gaussian expectations
+    assert (g.method, g.integrator, g.route) == ("gaussian", "compiled", "closed_form")
+    assert (s.method, s.integrator, s.route) == ("gaussian", "scipy", "closed_form")
+    assert (c.method, c.integrator, c.route) == ("cumulant3", "compiled", None)
     assert_allclose(g.times, c.times, rtol=0, atol=0)
     with pytest.raises(ParameterError, match="method"):
         closure.linearize_moments(P, "energy")
@@ -445,6 +456,10 @@ def test_dispatcher_interface_and_bad_inputs(paper_run):
         closure.moment_closure(P, coefficient_hook=el.linear_coefficient_hook())
     with pytest.raises(ParameterError, match="coordinates"):
         closure.moment_closure(P, coordinates="polar")
+    with pytest.raises(ParameterError, match="rtol"):  # a bool is not a number
+        closure.moment_closure(P, rtol=True)
+    with pytest.raises(ParameterError, match="scales"):
+        closure.moment_closure(P, scales=np.ones(6))
 
 
 def test_compiled_and_scipy_paths_agree():
@@ -488,11 +503,14 @@ def test_compiled_caches_are_stamped_with_their_sources():
     import hashlib
     from pathlib import Path
 
+    from building_sway import profile
+
     closure.moment_closure(P, t_end=1.0, method="cumulant2")
     closure_engine.rates(closure.cable_car_tables(P, 2), np.zeros(35),
                          car_frame.extended_coefficients(P, 10.0, 0.0, 0.0, filter_alpha=ALPHA))
     for owner, mods, fns in (
-            (closure, (model, closure_engine.ode, polydrift, moment_system, car_frame),
+            (closure, (model, profile, closure_engine.ode, polydrift, moment_system,
+                       car_frame),
              (closure._rhs_model, closure._run_model)),
             (closure_engine, (closure_engine.ode, polydrift, moment_system),
              (closure_engine._rates_compiled, closure_engine._rhs_fixed,

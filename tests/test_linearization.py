@@ -128,7 +128,7 @@ def test_routes_agree_along_paper_trajectory(paper_run):
 
 
 def test_compiled_matches_scipy_reference(paper_run):
-    rs = el.equivalent_linearization(P, method="scipy", t_end=15.0, rtol=1e-11, atol=1e-15)
+    rs = el.equivalent_linearization(P, integrator="scipy", t_end=15.0, rtol=1e-11, atol=1e-15)
     assert rs.success, rs.message
     n = rs.times.size
     for lab in paper_run.labels[:-1]:
@@ -190,17 +190,19 @@ class _FixedLength:
         self.segments = (Segment(0.0, math.inf, length, 0.0, 0.0),)
         self.breakpoints = ()
 
+    pieces = TravelProfile.pieces
+
 
 @pytest.mark.parametrize("route", ["closed_form", "cubature"])
 def test_linear_limit_equals_exact_linear_solution(route):
     length, t_end, h = 60.0, 10.0, 0.05
     hook = el.linear_coefficient_hook(1)
-    r = el.equivalent_linearization(P, t_end=t_end, dt_output=h, route=route, method="scipy",
+    r = el.equivalent_linearization(P, t_end=t_end, dt_output=h, route=route, integrator="scipy",
                                     profile=_FixedLength(length), coefficient_hook=hook,
                                     rtol=1e-11, atol=1e-15)
     assert r.success, r.message
     alpha = sway.filter_alpha(P.sway)
-    coef = hook(model.coefficients(P, length, 0.0, 0.0, filter_alpha=alpha))
+    coef = hook(0.0, model.coefficients(P, length, 0.0, 0.0, filter_alpha=alpha))
     A = model.jacobian(np.zeros(7), coef)
     assert_allclose(model.drift(np.arange(7.0), coef), A @ np.arange(7.0), rtol=1e-13,
                     atol=1e-13)  # the hooked drift is linear
@@ -335,6 +337,21 @@ def test_dopri5_reports_too_many_steps():
     assert not r.success and "too many steps" in r.message
 
 
+def test_coefficient_hook_is_given_the_time():
+    """``hook(t, coef)`` on the scipy path: the time of each evaluation, inside the run."""
+    seen = []
+
+    def hook(t, coef):
+        seen.append(t)
+        return coef
+
+    r = el.equivalent_linearization(P, t_end=2.0, integrator="scipy", coefficient_hook=hook,
+                                    rtol=1e-9, atol=1e-13)
+    ref = el.equivalent_linearization(P, t_end=2.0, integrator="scipy", rtol=1e-9, atol=1e-13)
+    assert r.success and len(seen) == r.n_rhs and 0.0 <= min(seen) and max(seen) == 2.0
+    assert np.array_equal(r.covariances, ref.covariances)
+
+
 # --- validation ---------------------------------------------------------------------------------
 def test_bad_inputs_raise():
     with pytest.raises(ParameterError, match="route"):
@@ -345,9 +362,16 @@ def test_bad_inputs_raise():
         el.equivalent_linearization(P, coefficient_hook=el.linear_coefficient_hook())
     with pytest.raises(ParameterError, match="rtol"):
         el.equivalent_linearization(P, rtol=0.0)
+    with pytest.raises(ParameterError, match="rtol"):  # a bool is not a number
+        el.equivalent_linearization(P, rtol=True)
+    with pytest.raises(ParameterError, match="atol"):  # nor is a string
+        el.equivalent_linearization(P, atol="1e-10")
+    with pytest.raises(ParameterError, match="max_steps"):
+        el.equivalent_linearization(P, max_steps=0)
+    assert el.equivalent_linearization(P, t_end=1.0, rtol=np.float64(1e-7)).success
     with pytest.raises(ParameterError, match="times"):
         el.equivalent_linearization(P, times=[0.5, 1.0])
-    with pytest.raises(KeyError, match="no state"):
+    with pytest.raises(KeyError, match="'q7'"):
         el.equivalent_linearization(P, t_end=1.0).mean("q7")
     with pytest.raises(ParameterError, match="closed_form"):
         el.linearized_drift(np.zeros(model.n_coefficients(2)), np.zeros(9), np.zeros((9, 9)))
@@ -359,11 +383,12 @@ def test_compiled_caches_are_stamped_with_model_source():
     import hashlib
     from pathlib import Path
 
+    from building_sway import profile
     from building_sway.moments import el_kernels
 
     el.equivalent_linearization(P, t_end=1.0)
     h = hashlib.sha256()
-    for mod in (model, gaussian, ode, el_kernels):
+    for mod in (model, profile, gaussian, ode, el_kernels):
         h.update(Path(mod.__file__).read_bytes())
     for fn in (el._run_closed, el._run_cubature):
         assert fn._cache._cache_file._source_stamp == h.digest()

@@ -23,10 +23,10 @@ Hsu 1987, J. Appl. Mech. 54, 649-655). The drift's polynomial structure is read 
 ``coordinates``
     ``"quasi_static"`` (default): the closure is applied in the quasi-static car frame of
     :mod:`building_sway.moments.car_frame` (u_M and u_M' measured from the car's quasi-static response
-    to the rope stretching). ``"original"``: in the state (3.5) itself; on the paper's case it
-    tracks Monte Carlo closely until the fourth cumulants of (q, q') grow spuriously after the
-    resonance and the covariance loses positive definiteness at t = 54.5 s
-    (:mod:`building_sway.moments.car_frame` explains why). Means and covariances are always reported
+    to the rope stretching). ``"original"``: in the state (3.5) itself, where the fourth
+    cumulants of (q, q') grow spuriously after the resonance of the paper's case until the
+    covariance loses positive definiteness (reported with its time;
+    :mod:`building_sway.moments.car_frame` explains why). Means and covariances are always reported
     in the model's coordinates (:mod:`building_sway.moments.moment_maps`).
 
 Other linearization criteria: energy-based equivalent linearization (Zhang, Elishakoff &
@@ -38,23 +38,24 @@ gyroscopic coupling C_rn q_n', the time-varying coefficients), so the potential 
 criterion needs would be a modelling choice the paper does not make. The cheap alternative
 criterion offered instead is Gaussian linearization in the car frame (``method="cumulant2"``):
 there the cubic rope hardening cancels exactly against the car's relief of it, which an energy
-criterion could only imitate with one equivalent stiffness. On the paper's case it cuts the
-largest error of Var[q] over 20-60 s from about 440 % (Gaussian EL) to about 19 % at the same
-cost (``bench/closure_vs_mc.py``).
+criterion could only imitate with one equivalent stiffness. The errors of every method against
+Monte Carlo on the paper's case are in BENCHMARKS.md (``bench/closure_vs_mc.py``).
 
-Integration: the compiled Dormand-Prince 5(4) of :mod:`building_sway.moments.ode` with the whole
-right-hand side in numba (coefficients at (L, V, a) of the current profile piece, the
-extended coefficients of the car frame, then :func:`moment_system.closure_rates_into`),
-restarted at the profile breakpoints like the Gaussian engine. ``integrator="scipy"`` is the
-reference (``solve_ivp`` DOP853), needed for a Python ``coefficient_hook``. Tolerances:
-:mod:`building_sway.moments.engine`; state scales default to the peak RMS of each state in a
-Gaussian equivalent-linearization run (a few milliseconds). Checks:
-:mod:`building_sway.moments.closure_result`.
+Integration: :func:`building_sway.moments.ode.dopri5_pieces` over the pieces of the travel
+profile (:meth:`building_sway.profile.TravelProfile.pieces`), like the Gaussian engine, with
+the whole right-hand side in numba (coefficients at (L, V, a) of the current piece, the
+extended coefficients of the car frame, then :func:`moment_system.closure_rates_into`).
+``integrator="scipy"`` is the reference (``solve_ivp`` DOP853), needed for a Python
+``coefficient_hook``. Tolerances: :mod:`building_sway.moments.engine`; state scales default
+to the peak RMS of each state in a Gaussian equivalent-linearization run. Checks:
+:mod:`building_sway.moments.closure_result`. Timings: BENCHMARKS.md
+(``bench/closure_bench.py``).
 """
 
 from __future__ import annotations
 
 import functools
+import sys
 from typing import Callable
 
 import numpy as np
@@ -62,13 +63,14 @@ import numpy as np
 from .. import jit
 from . import car_frame, engine as closure_engine, moment_maps, moment_system, ode, polydrift
 from . import linearization as el
-from .. import model, sway
+from .. import model, profile as travel_profile, sway
 from .engine import DEFAULT_ATOL, DEFAULT_RTOL, INTEGRATORS
 from .closure_result import ClosureResult
 from .linearization import MomentResult
-from .moment_system import ClosureTables, build_tables, closure_rates_packed
-from ..params import Parameters, range_error
-from ..profile import TravelProfile
+from .moment_system import ClosureTables, build_tables, closure_rates_into
+from ..params import Parameters
+from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
+from ..validation import choice, integer, positive, positive_array, range_error, resolve_times
 
 numba = jit.require_numba()
 
@@ -100,9 +102,7 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
     after ``coefficient_hook``, if given). The noise is the additive column d of Eq. (4.9),
     D = d d^T.
     """
-    if coordinates not in COORDINATES:
-        raise range_error("coordinates", coordinates, "-",
-                          "one of " + ", ".join(map(repr, COORDINATES)))
+    choice("coordinates", coordinates, COORDINATES)
     n_modes = params.rope.n_modes
     alpha = sway.filter_alpha(params.sway)
     d = model.diffusion(n_modes, alpha, params.sway.spectral_level)
@@ -111,14 +111,14 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
     profile = TravelProfile(params.profile) if profile is None else profile
     ends = [sg.t_end for sg in profile.segments if np.isfinite(sg.t_end)]
     t_last = max(ends) if ends else 1.0
-    pieces = _pieces(profile, 0.0, t_last + 1.0)
+    pieces = profile.pieces(0.0, t_last + 1.0)
     t = np.linspace(0.0, t_last + 1.0, 16)
-    L, V, a = _kinematics(pieces, _piece_rows(pieces, t), t)
+    L, V, a = piece_kinematics(pieces, piece_rows(pieces, t), t)
     samples = car_frame.extended_coefficients(params, L, V, a, filter_alpha=alpha)
     if coefficient_hook is not None:
         nc = model.n_coefficients(n_modes)
-        for c in samples:
-            c[:nc] = np.asarray(coefficient_hook(c[:nc].copy()), dtype=float)
+        for t_k, c in zip(t, samples):
+            c[:nc] = np.asarray(coefficient_hook(t_k, c[:nc].copy()), dtype=float)
     drift = car_frame.transformed_drift(n_modes).pruned(samples)
     return build_tables(drift, order, np.outer(d, d))
 
@@ -126,82 +126,34 @@ def cable_car_tables(params: Parameters, order: int = 4, coordinates: str = "qua
 # --- compiled driver ------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _rhs_model(t, z, args, out):
-    """Closed moment rates on one profile piece: coefficients at (L, V, a)(t), then (M.1-2)."""
-    consts, n_modes, extended, t_s, l_s, v_s, a_s, coef, work_c, tabs, work = args
-    tau = t - t_s
-    L = l_s + v_s * tau + 0.5 * a_s * tau * tau
-    V = v_s + a_s * tau
+    """Closed moment rates on the profile piece ``piece`` (a row of
+    :meth:`TravelProfile.pieces`): coefficients at (L, V, a)(t), then (M.1-2)."""
+    consts, n_modes, extended, piece, coef, work_c, tabs, work = args
+    L, V, a = kinematics(t, piece[0], piece[2], piece[3], piece[4])
     if extended:
-        car_frame.extended_coefficients_into(consts, n_modes, L, V, a_s, coef, work_c)
+        car_frame.extended_coefficients_into(consts, n_modes, L, V, a, coef, work_c)
     else:
-        model.coefficients_into(consts, n_modes, L, V, a_s, coef)
-    closure_rates_packed(z, coef, tabs, work, out)
+        model.coefficients_into(consts, n_modes, L, V, a, coef)
+    closure_rates_into(z, coef, tabs, work, out)
 
 
 @numba.njit(cache=True)
 def _run_model(consts, n_modes, extended, n_coef, pieces, z0, t_out, rtol, atol, max_steps,
                tabs, work):
-    """Integrate over the profile pieces (rows t0, t1, L, V, a); returns the output rows."""
-    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
-    coef = np.empty(n_coef)
-    work_c = np.empty(model.n_coefficients(n_modes), dtype=np.complex128)
-    z = z0.copy()
-    i_out = 0
-    h = 0.0
-    status = 0
-    n_acc = 0
-    n_rhs = 0
-    t = pieces[0, 0]
-    for s in range(pieces.shape[0]):
-        args = (consts, n_modes, extended, pieces[s, 0], pieces[s, 2], pieces[s, 3],
-                pieces[s, 4], coef, work_c, tabs, work)
-        z, i_out, status, t, h, na, nr, nf = ode.dopri5(
-            _rhs_model, args, pieces[s, 0], pieces[s, 1], z, t_out, y_out, i_out, rtol, atol,
-            h, np.inf, max_steps - n_acc)
-        n_acc += na
-        n_rhs += nf
-        if status != 0:
-            break
-    return y_out, status, t, n_acc, n_rhs
+    """Integrate over the profile pieces (rows t0, t1, L, V, a); returns (output rows,
+    status, time reached, accepted steps, evaluations): an ``engine.IntegrationOutcome``."""
+    piece = np.empty(pieces.shape[1])
+    args = (consts, n_modes, extended, piece, np.empty(n_coef),
+            np.empty(model.n_coefficients(n_modes), dtype=np.complex128), tabs, work)
+    return ode.dopri5_pieces(_rhs_model, args, piece, pieces, z0, t_out, rtol, atol, max_steps)
 
 
-_STAMPED = False
-
-
-def _stamp() -> None:
-    global _STAMPED
-    if not _STAMPED:
-        _STAMPED = True
-        closure_engine.stamp_caches((_rhs_model, _run_model),
-                                    (model, ode, polydrift, moment_system, car_frame), __file__)
+# numba keys the disk cache on this file only: key it on every file compiled in too
+jit.stamp_caches((_rhs_model, _run_model), (model, travel_profile, ode, polydrift, moment_system,
+                                            car_frame, sys.modules[__name__]))
 
 
 # --- helpers ----------------------------------------------------------------------------------
-def _pieces(profile, t0: float, t1: float) -> np.ndarray:
-    """Rows (t_start, t_end, L, V, a) of the constant-acceleration pieces covering [t0, t1]."""
-    rows = []
-    for sg in profile.segments:
-        a, b = max(t0, sg.t_start), min(t1, sg.t_end)
-        if b > a:
-            tau = a - sg.t_start
-            rows.append((a, b, sg.length + sg.speed * tau + 0.5 * sg.accel * tau * tau,
-                         sg.speed + sg.accel * tau, sg.accel))
-    return np.array(rows, dtype=float)
-
-
-def _piece_rows(pieces: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Piece of each output time, one-sided like the integration (a time on a breakpoint
-    belongs to the piece ending there)."""
-    return np.clip(np.searchsorted(pieces[:, 0], times, side="left") - 1, 0, len(pieces) - 1)
-
-
-def _kinematics(pieces, rows, times):
-    tau = times - pieces[rows, 0]
-    acc = pieces[rows, 4]
-    return (pieces[rows, 2] + pieces[rows, 3] * tau + 0.5 * acc * tau * tau,
-            pieces[rows, 3] + acc * tau, acc)
-
-
 def _default_scales(params: Parameters, times: np.ndarray, profile) -> np.ndarray:
     """Peak RMS sqrt(max_t (P_kk + mu_k^2)) of each state in Gaussian EL (floored).
 
@@ -217,8 +169,7 @@ def _default_scales(params: Parameters, times: np.ndarray, profile) -> np.ndarra
 def _to_original(tables: ClosureTables, params: Parameters, pieces, times, y_out, alpha):
     """Means and covariances of the model's state from the car-frame moments (Q.1)."""
     n_modes = params.rope.n_modes
-    rows = _piece_rows(pieces, times)
-    L, V, a = _kinematics(pieces, rows, times)
+    L, V, a = piece_kinematics(pieces, piece_rows(pieces, times), times)
     coef = car_frame.extended_coefficients(params, L, V, a, filter_alpha=alpha)
     return moment_maps.map_moments(car_frame.inverse_map(n_modes), coef, y_out[:, :tables.n],
                                    lambda mono: tables.central_moment(y_out, mono))
@@ -230,7 +181,7 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                    coordinates: str = "quasi_static", integrator: str = "compiled",
                    rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, scales=None,
                    profile: TravelProfile | None = None,
-                   coefficient_hook: Callable[[np.ndarray], np.ndarray] | None = None,
+                   coefficient_hook: Callable | None = None,
                    max_steps: int = 5_000_000) -> ClosureResult:
     """Mean, covariance and higher central moments of the cable-car state by moment closure.
 
@@ -259,9 +210,11 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
         State scales of the closure's coordinates [units of the states] (default: peak RMS
         of each state in Gaussian EL).
     profile : TravelProfile, optional
-        Any object with ``segments`` (:class:`building_sway.profile.Segment`).
+        Any object with its ``segments`` and ``pieces(t0, t1)``
+        (:meth:`building_sway.profile.TravelProfile.pieces`).
     coefficient_hook : callable, optional
-        Test seam ``hook(coef) -> coef`` on the model's packed coefficients (e.g.
+        Test seam ``hook(t, coef) -> coef`` on the model's packed coefficients at time ``t``
+        [s] (e.g.
         :func:`linearization.linear_coefficient_hook`); needs ``integrator="scipy"``. The car
         frame keeps the unhooked a_n, b and their rates (any smooth a_n(t), b(t) give an exact
         change of variables).
@@ -276,20 +229,17 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
         ``success=False`` with the time in ``message`` if the integration failed or the
         closure lost positive semi-definiteness.
     """
-    from ..deterministic import resolve_times
-
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise range_error("params", params, "-", "a building_sway.params.Parameters")
-    if method not in METHODS:
-        raise range_error("method", method, "-", "one of " + ", ".join(map(repr, METHODS)))
-    if integrator not in INTEGRATORS:
-        raise range_error("integrator", integrator, "-", "one of 'compiled', 'scipy'")
+    choice("method", method, METHODS)
+    choice("integrator", integrator, INTEGRATORS)
     if coefficient_hook is not None and integrator != "scipy":
         raise range_error("coefficient_hook", coefficient_hook, "-",
                           "None with integrator='compiled'; a hook needs integrator='scipy'")
-    rtol = closure_engine.check_tol("rtol", rtol)
-    atol = closure_engine.check_tol("atol", atol)
+    rtol = positive("rtol", rtol)
+    atol = positive("atol", atol)
+    max_steps = integer("max_steps", max_steps, lo=1)
     times = resolve_times(times, t_end, dt_output)
     profile = TravelProfile(params.profile) if profile is None else profile
     n_modes = params.rope.n_modes
@@ -297,10 +247,10 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
                               coefficient_hook=coefficient_hook)
     extended = coordinates == "quasi_static"
     scales = (_default_scales(params, times, profile) if scales is None
-              else closure_engine.check_scales(scales, tables.n))
+              else positive_array("scales", scales, (tables.n,), "units of the states"))
     alpha = sway.filter_alpha(params.sway)
     consts = model.physical_constants(params, filter_alpha=alpha)
-    pieces = _pieces(profile, float(times[0]), float(times[-1]))
+    pieces = profile.pieces(float(times[0]), float(times[-1]))
     mu0, P0 = el.initial_moments(params)  # zero covariance: the car frame coincides at t = 0
     z0 = tables.gaussian_state(mu0, P0)
     atol_v = closure_engine.atol_vector(tables, scales, atol)
@@ -312,36 +262,31 @@ def moment_closure(params: Parameters | None = None, *, method: str = "cumulant4
 
         def coef_fn(t, piece):
             row = pieces[piece]
-            tau = t - row[0]
-            L, V = row[2] + row[3] * tau + 0.5 * row[4] * tau * tau, row[3] + row[4] * tau
+            L, V, a = kinematics(t, row[0], row[2], row[3], row[4])
             c = np.empty(n_coef)
             if extended:
-                car_frame.extended_coefficients_into(consts, n_modes, L, V, row[4], c, work_c)
+                car_frame.extended_coefficients_into(consts, n_modes, L, V, a, c, work_c)
             else:
-                model.coefficients_into(consts, n_modes, L, V, row[4], c)
+                model.coefficients_into(consts, n_modes, L, V, a, c)
             if coefficient_hook is not None:
                 nc = model.n_coefficients(n_modes)
-                c[:nc] = np.asarray(coefficient_hook(c[:nc].copy()), dtype=float)
+                c[:nc] = np.asarray(coefficient_hook(t, c[:nc].copy()), dtype=float)
             return c
 
         cuts = np.append(pieces[:, 0], pieces[-1, 1])
-        y_out, failure, n_rhs = closure_engine.integrate_scipy(tables, coef_fn, cuts, z0,
-                                                               times, rtol, atol_v)
-        status, t_r, n_acc = 0, float(cuts[-1]), 0
+        outcome = closure_engine.integrate_scipy(tables, coef_fn, cuts, z0, times, rtol, atol_v)
     else:
-        _stamp()
-        failure = None
-        y_out, status, t_r, n_acc, n_rhs = _run_model(
-            consts, n_modes, extended, n_coef, pieces, z0, times, rtol, atol_v, int(max_steps),
-            tables.kernel_args(), tables.work_arrays())
+        outcome = closure_engine.IntegrationOutcome(*_run_model(
+            consts, n_modes, extended, n_coef, pieces, z0, times, rtol, atol_v, max_steps,
+            tables.kernel_args(), tables.work_arrays()))
     original = None
-    if extended and failure is None and status == 0:
-        original = _to_original(tables, params, pieces, times, y_out, alpha)
-    return closure_engine.assemble_result(
-        tables, times, y_out, status=int(status), t_reached=t_r, n_steps=n_acc, n_rhs=n_rhs,
-        failure=failure, labels=labels, moment_labels=moment_labels, params=params,
-        route=method, integrator=integrator, rtol=rtol, atol=atol, scales=scales,
-        coordinates=coordinates, original=original)
+    if extended and outcome.failure is None and outcome.status == 0:
+        original = _to_original(tables, params, pieces, times, outcome.y_out, alpha)
+    setup = closure_engine.ClosureSetup(tables, times, tuple(labels), method, integrator, rtol,
+                                        atol, scales, params=params,
+                                        moment_labels=tuple(moment_labels),
+                                        coordinates=coordinates)
+    return closure_engine.assemble_result(setup, outcome, original)
 
 
 def linearize_moments(params: Parameters | None = None, method: str = "gaussian", **kwargs
@@ -356,10 +301,10 @@ def linearize_moments(params: Parameters | None = None, method: str = "gaussian"
         (:func:`linearization.equivalent_linearization`); otherwise :func:`moment_closure`.
     **kwargs
         Passed on (``t_end``, ``dt_output``, ``times``, ``rtol``, ``atol``, ``profile``,
-        ``coefficient_hook``, ``max_steps`` for both). ``integrator`` ("compiled" or "scipy")
-        is the Gaussian engine's ``method``. ``route`` is the Gaussian engine's; a closure
-        accepts only None or "auto" (ignored). The other keywords are method-specific
-        (``coordinates``, ``scales`` for the closures; ``rule``, ``return_B`` for "gaussian").
+        ``coefficient_hook``, ``integrator``, ``max_steps`` for both). ``route`` is the
+        Gaussian engine's; a closure accepts only None or "auto" (ignored). The other
+        keywords are method-specific (``coordinates``, ``scales`` for the closures; ``rule``,
+        ``return_B`` for "gaussian").
 
     Returns
     -------
@@ -368,14 +313,9 @@ def linearize_moments(params: Parameters | None = None, method: str = "gaussian"
         ``covariances``, ``mean(s)``, ``variance(s)``, ``success``, ``message``: the CLI
         writes time, then mean_<s> and var_<s> for each state s, whatever the method.
     """
-    if method not in LINEARIZE_METHODS:
-        raise range_error("method", method, "-",
-                          "one of " + ", ".join(map(repr, LINEARIZE_METHODS)))
+    choice("method", method, LINEARIZE_METHODS)
     if method == "gaussian":
-        kw = dict(kwargs)
-        if "integrator" in kw:
-            kw["method"] = kw.pop("integrator")
-        return el.equivalent_linearization(params, **kw)
+        return el.equivalent_linearization(params, **kwargs)
     kw = dict(kwargs)
     route = kw.pop("route", None)
     if route not in (None, "auto"):

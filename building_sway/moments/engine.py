@@ -5,10 +5,12 @@ For any SDE dY = c(Y; coef) dt + G dW with c polynomial in (Y, coef) and G const
 * :func:`closure_tables` reads the drift's polynomial structure off a kernel
   (:class:`~building_sway.moments.polydrift.PolynomialDrift`) and precomputes the closed moment
   equations (M.1)-(M.2) of :mod:`building_sway.moments.moment_system`;
-* :func:`integrate_closure` integrates them (compiled Dormand-Prince 5(4) of
-  :mod:`building_sway.moments.ode` for constant coefficients, scipy ``solve_ivp`` for coefficients
-  given as a Python function of time), restarting at breakpoints, and returns a checked
-  :class:`~building_sway.moments.closure_result.ClosureResult`;
+* :func:`integrate_closure` integrates them (compiled Dormand-Prince 5(4),
+  :func:`building_sway.moments.ode.dopri5_pieces`, for constant coefficients, scipy
+  ``solve_ivp`` for coefficients given as a Python function of time), restarting at
+  breakpoints, and returns a checked :class:`~building_sway.moments.closure_result.ClosureResult`
+  (:func:`assemble_result`, from the run's :class:`ClosureSetup` and its
+  :class:`IntegrationOutcome`);
 * :func:`stationary_closure` solves dz/dt = 0 for constant coefficients.
 
 Error norm: mixed, ``err_i / (atol_i + rtol |z_i|)`` with ``atol_i = atol * prod_k
@@ -21,32 +23,32 @@ side) is :func:`building_sway.moments.closure.moment_closure`.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
-from typing import Callable, Sequence
+import sys
+from dataclasses import dataclass
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
 from .. import jit
 from . import moment_system, ode, polydrift
 from .closure_result import ClosureResult, first_covariance_failure, realizability
+from .linearization import INTEGRATORS
 from ..errors import IntegrationError
-from .moment_system import ClosureTables, build_tables, closure_rates_packed
-from ..params import range_error
+from .moment_system import ClosureTables, build_tables, closure_rates_into
+from ..validation import choice, integer, positive, positive_array, range_error
 
 numba = jit.require_numba()
 
 __all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "INTEGRATORS", "closure_tables", "rates", "atol_vector",
-           "assemble_result", "integrate_scipy", "integrate_closure", "stationary_closure",
-           "stamp_caches", "check_tol", "check_scales"]
+           "ClosureSetup", "IntegrationOutcome", "assemble_result", "integrate_scipy",
+           "integrate_closure", "stationary_closure"]
 
 #: Default tolerances (mixed norm; atol relative to the state scales). On the paper's case,
 #: tightening both 100x changes the mean and variance curves by < 1e-6 of their peaks
-#: (``bench/closure_bench.py`` reports it as ``rel_accuracy``).
+#: (``bench/closure_bench.py`` reports it as ``rel_accuracy``; figures in BENCHMARKS.md).
 DEFAULT_RTOL = 1e-7
 DEFAULT_ATOL = 1e-9
-INTEGRATORS = ("compiled", "scipy")
 
 
 def closure_tables(kernel: Callable, n_states: int, n_coef: int, diffusion, *,
@@ -75,13 +77,12 @@ def closure_tables(kernel: Callable, n_states: int, n_coef: int, diffusion, *,
 # --- compiled kernels ----------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _rates_compiled(z, coef, tabs, work, out):
-    closure_rates_packed(z, coef, tabs, work, out)
+    closure_rates_into(z, coef, tabs, work, out)
 
 
 def rates(tables: ClosureTables, z, coef) -> np.ndarray:
     """dz/dt of the closed moment equations at one state (compiled; cf. the pure-Python
     reference :func:`moment_system.closure_rates`)."""
-    _stamp()
     z = np.ascontiguousarray(z, dtype=float)
     if z.shape != (tables.size,):
         raise range_error("z", z.shape, "-", f"shape ({tables.size},)")
@@ -95,60 +96,24 @@ def rates(tables: ClosureTables, z, coef) -> np.ndarray:
 def _rhs_fixed(t, z, args, out):
     """Closed moment rates with constant coefficients."""
     coef, tabs, work = args
-    closure_rates_packed(z, coef, tabs, work, out)
+    closure_rates_into(z, coef, tabs, work, out)
 
 
 @numba.njit(cache=True)
 def _run_fixed(coef, cuts, z0, t_out, rtol, atol, max_steps, tabs, work):
     """Integrate with constant coefficients, restarting at ``cuts`` (increasing times)."""
-    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
-    z = z0.copy()
-    i_out = 0
-    h = 0.0
-    status = 0
-    n_acc = 0
-    n_rhs = 0
-    t = cuts[0]
-    args = (coef, tabs, work)
-    for s in range(cuts.shape[0] - 1):
-        z, i_out, status, t, h, na, nr, nf = ode.dopri5(
-            _rhs_fixed, args, cuts[s], cuts[s + 1], z, t_out, y_out, i_out, rtol, atol, h,
-            np.inf, max_steps - n_acc)
-        n_acc += na
-        n_rhs += nf
-        if status != 0:
-            break
-    return y_out, status, t, n_acc, n_rhs
+    pieces = np.empty((cuts.shape[0] - 1, 2))
+    for s in range(pieces.shape[0]):
+        pieces[s, 0] = cuts[s]
+        pieces[s, 1] = cuts[s + 1]
+    piece = np.empty(2)
+    return ode.dopri5_pieces(_rhs_fixed, (coef, tabs, work), piece, pieces, z0, t_out, rtol,
+                             atol, max_steps)
 
 
-def stamp_caches(functions, modules, own_file: str) -> None:
-    """Stamp numba's disk caches of ``functions`` with a hash of the ``modules``' sources.
-
-    Numba keys a cache on the file holding the cached function only; the compiled code also
-    inlines the ``modules`` (as ``linearization._stamp_caches`` does for its drivers). Sets a
-    private attribute of numba's cache (numba 0.6x layout); if it is missing numba's own
-    per-file stamp stays in force.
-    """
-    h = hashlib.sha256()
-    for mod in modules:
-        h.update(Path(mod.__file__).read_bytes())
-    h.update(Path(own_file).read_bytes())
-    stamp = h.digest()
-    for fn in functions:
-        cache_file = getattr(getattr(fn, "_cache", None), "_cache_file", None)
-        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
-            cache_file._source_stamp = stamp
-
-
-_STAMPED = False
-
-
-def _stamp() -> None:
-    global _STAMPED
-    if not _STAMPED:
-        _STAMPED = True
-        stamp_caches((_rates_compiled, _rhs_fixed, _run_fixed), (ode, polydrift, moment_system),
-                     __file__)
+# numba keys the disk cache on this file only: key it on every file compiled in too
+jit.stamp_caches((_rates_compiled, _rhs_fixed, _run_fixed),
+                 (ode, polydrift, moment_system, sys.modules[__name__]))
 
 
 # --- result assembly -----------------------------------------------------------------------------
@@ -170,25 +135,78 @@ def _covariances(tables: ClosureTables, y_out: np.ndarray) -> np.ndarray:
     return covs
 
 
-def assemble_result(tables: ClosureTables, times, y_out, *, status: int = 0,
-                    t_reached: float = math.nan, n_steps: int = 0, n_rhs: int = 0,
-                    failure: str | None = None, labels, moment_labels=None, params=None,
-                    route: str, integrator: str, rtol: float, atol: float, scales,
-                    coordinates: str = "original", original=None) -> ClosureResult:
-    """The checked :class:`ClosureResult` of the output rows ``y_out`` (n_t, tables.size).
+@dataclass(frozen=True)
+class ClosureSetup:
+    """What a closure run integrates and how: the inputs of its :class:`ClosureResult`.
+
+    Attributes
+    ----------
+    tables : ClosureTables
+        The closed moment equations.
+    times : ndarray (n_t,)
+        Output times [s].
+    labels : tuple of str
+        State names of the model's coordinates (of ``means`` / ``covariances``).
+    method : str
+        ``f"cumulant{K}"``.
+    integrator : str
+        ``"compiled"`` or ``"scipy"``.
+    rtol, atol : float
+        Tolerances (``atol`` relative to ``scales``).
+    scales : ndarray (n,)
+        State scales s_k [units of the closure's states].
+    params : Parameters or None
+        The model parameters (None for a generic system).
+    moment_labels : tuple of str or None
+        Names of the closure's coordinates (None: ``labels``).
+    coordinates : str
+        ``"original"`` or ``"quasi_static"``.
+    """
+
+    tables: ClosureTables
+    times: np.ndarray
+    labels: tuple
+    method: str
+    integrator: str
+    rtol: float
+    atol: float
+    scales: np.ndarray
+    params: object = None
+    moment_labels: tuple | None = None
+    coordinates: str = "original"
+
+
+class IntegrationOutcome(NamedTuple):
+    """How an integration ended; the compiled drivers return the first five fields in this
+    order (:func:`building_sway.moments.ode.dopri5_pieces`)."""
+
+    y_out: np.ndarray  # (n_t, tables.size) output rows, nan where not reached
+    status: int = 0  # ode.STATUS_MESSAGES
+    t_reached: float = math.nan  # [s]
+    n_steps: int = 0  # accepted steps (compiled integrator)
+    n_rhs: int = 0  # right-hand-side evaluations
+    failure: str | None = None  # the message of a failed scipy integration
+
+
+def assemble_result(setup: ClosureSetup, outcome: IntegrationOutcome, original=None
+                    ) -> ClosureResult:
+    """The checked :class:`ClosureResult` of an integration's ``outcome``.
 
     ``original``: optional (means, covariances) in the model's coordinates when the closure
     ran in other ones (they are then what ``means`` / ``covariances`` report, and are checked
-    too). ``failure`` / ``status`` describe an integration that stopped early.
+    too).
     """
+    tables, times, labels, scales = setup.tables, setup.times, setup.labels, setup.scales
+    y_out, status, failure = outcome.y_out, outcome.status, outcome.failure
     n = tables.n
-    moment_labels = tuple(labels if moment_labels is None else moment_labels)
+    moment_labels = tuple(labels if setup.moment_labels is None else setup.moment_labels)
     ok = status == 0 and failure is None
     if failure is not None:
         message = failure
     elif status != 0:
-        message = (f"{integrator} Dormand-Prince failed at t = {t_reached:.6g} s: "
-                   f"{ode.STATUS_MESSAGES[int(status)]} (the closure blew up or is too stiff)")
+        message = (f"{setup.integrator} Dormand-Prince failed at t = {outcome.t_reached:.6g} "
+                   f"s: {ode.STATUS_MESSAGES[int(status)]} (the closure blew up or is too "
+                   f"stiff)")
     else:
         message = "integration successful"
     closure_covs = _covariances(tables, y_out)
@@ -209,66 +227,41 @@ def assemble_result(tables: ClosureTables, times, y_out, *, status: int = 0,
                             f"from t = {unreal:.6g} s (scaled moment-matrix eigenvalue down "
                             f"to {min_h:.3g})")
     return ClosureResult(times=times, labels=tuple(labels), means=means, covariances=covs,
-                         params=params, route=route, method=integrator, success=bool(ok),
-                         message=message, rtol=float(rtol), atol=float(atol), B=None,
-                         n_rhs=int(n_rhs), n_steps=int(n_steps), order=tables.order,
-                         coordinates=coordinates, moment_labels=moment_labels,
+                         params=setup.params, method=setup.method, route=None,
+                         integrator=setup.integrator,
+                         success=bool(ok), message=message, rtol=float(setup.rtol),
+                         atol=float(setup.atol), B=None, n_rhs=int(outcome.n_rhs),
+                         n_steps=int(outcome.n_steps), order=tables.order,
+                         coordinates=setup.coordinates, moment_labels=moment_labels,
                          monomials=tables.monomials, central_moments=y_out[:, n:].copy(),
                          closure_means=y_out[:, :n].copy(),
                          scales=np.asarray(scales, dtype=float), unrealizable_time=unreal,
                          min_moment_eigenvalue=min_h)
 
 
-def check_tol(name: str, value) -> float:
-    """``value`` as a float if finite and > 0, else the project's range error."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise range_error(name, value, "-", "(0, inf)")
-    return float(value)
-
-
-def check_scales(scales, n: int) -> np.ndarray:
-    """State scales as a positive finite (n,) array, else the project's range error."""
-    s = np.asarray(scales, dtype=float)
-    if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
-        raise range_error("scales", scales, "units of the states", f"{n} finite values > 0")
-    return s
-
-
 def integrate_scipy(tables: ClosureTables, coef_fn: Callable, cuts, z0, times, rtol, atol_v,
-                    scipy_method: str = "DOP853") -> tuple[np.ndarray, str | None, int]:
-    """solve_ivp on the compiled rate kernel, piece by piece between ``cuts``.
+                    scipy_method: str = "DOP853") -> IntegrationOutcome:
+    """solve_ivp on the compiled rate kernel, piece by piece between ``cuts``
+    (:func:`building_sway.moments.ode.solve_ivp_pieces`).
 
-    ``coef_fn(t, piece) -> coef``. Returns (output rows, failure message or None, n_rhs).
+    ``coef_fn(t, piece) -> coef``. Returns the outcome (``failure`` the message of a failed
+    piece, ``n_steps`` 0).
     """
-    from scipy.integrate import solve_ivp
-
-    _stamp()
     tabs, work = tables.kernel_args(), tables.work_arrays()
     out = np.full((times.size, tables.size), np.nan)
-    z = np.asarray(z0, dtype=float).copy()
-    n_rhs, failure = 0, None
-    for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-        def rhs(t, zz, piece=piece):
-            dz = np.empty(tables.size)
-            _rates_compiled(np.ascontiguousarray(zz), np.ascontiguousarray(
-                coef_fn(t, piece), dtype=float), tabs, work, dz)
-            return dz
 
-        sel = (times > a) & (times <= b) if piece > 0 else (times >= a) & (times <= b)
-        t_eval = times[sel]
-        if t_eval.size == 0 or t_eval[-1] != b:
-            t_eval = np.append(t_eval, b)
-        sol = solve_ivp(rhs, (a, b), z, method=scipy_method, rtol=rtol, atol=atol_v,
-                        t_eval=t_eval)
-        n_rhs += sol.nfev
-        if not sol.success:
-            failure = (f"scipy {scipy_method} failed at t = {sol.t[-1]:.6g} s: {sol.message} "
-                       f"(the closure blew up or is too stiff)")
-            break
-        out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
-        z = sol.y[:, -1]
-    return out, failure, n_rhs
+    def rhs(t, zz, piece):
+        dz = np.empty(tables.size)
+        _rates_compiled(np.ascontiguousarray(zz), np.ascontiguousarray(
+            coef_fn(t, piece), dtype=float), tabs, work, dz)
+        return dz
+
+    n_rhs, t_reached, failure = ode.solve_ivp_pieces(
+        rhs, cuts, np.asarray(z0, dtype=float).copy(), times, out, rtol=rtol, atol=atol_v,
+        method=scipy_method)
+    if failure is not None:
+        failure += " (the closure blew up or is too stiff)"
+    return IntegrationOutcome(out, t_reached=t_reached, n_rhs=n_rhs, failure=failure)
 
 
 def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=None, z0=None,
@@ -308,16 +301,17 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
     Returns
     -------
     ClosureResult
-        ``route`` is ``f"cumulant{K}"``, ``params`` None.
+        ``method`` is ``f"cumulant{K}"``, ``params`` None.
     """
     n = tables.n
-    if integrator not in INTEGRATORS:
-        raise range_error("integrator", integrator, "-", "one of 'compiled', 'scipy'")
-    rtol, atol = check_tol("rtol", rtol), check_tol("atol", atol)
+    choice("integrator", integrator, INTEGRATORS)
+    rtol, atol = positive("rtol", rtol), positive("atol", atol)
+    max_steps = integer("max_steps", max_steps, lo=1)
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
         raise range_error("times", times, "s", "a non-empty increasing 1-d array")
-    scales = np.ones(n) if scales is None else check_scales(scales, n)
+    scales = np.ones(n) if scales is None else positive_array("scales", scales, (n,),
+                                                              "units of the states")
     labels = tuple(labels) if labels is not None else tuple(f"y{i}" for i in range(n))
     if z0 is None:
         z0 = tables.gaussian_state(np.zeros(n) if mean0 is None else mean0,
@@ -328,8 +322,8 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
     t0, t1 = float(times[0]), float(times[-1])
     cuts = np.array([t0] + sorted(float(b) for b in breakpoints if t0 < b < t1) + [t1])
     atol_v = atol_vector(tables, scales, atol)
-    common = dict(labels=labels, route=f"cumulant{tables.order}", rtol=rtol, atol=atol,
-                  scales=scales)
+    setup = ClosureSetup(tables, times, labels, f"cumulant{tables.order}", integrator, rtol,
+                         atol, scales)
     if callable(coef):
         if integrator != "scipy":
             raise range_error("coef", coef, "-", "an array with integrator='compiled'; a "
@@ -341,16 +335,11 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
             raise range_error("coef", c.shape, "-", f"shape ({tables.drift.n_coef},)")
         coef_fn = lambda t, piece: c  # noqa: E731
         if integrator == "compiled":
-            _stamp()
-            y_out, status, t_r, n_acc, n_rhs = _run_fixed(
-                c, cuts, z0, times, rtol, atol_v, int(max_steps), tables.kernel_args(),
-                tables.work_arrays())
-            return assemble_result(tables, times, y_out, status=int(status), t_reached=t_r,
-                                   n_steps=n_acc, n_rhs=n_rhs, integrator="compiled", **common)
-    y_out, failure, n_rhs = integrate_scipy(tables, coef_fn, cuts, z0, times, rtol, atol_v,
-                                            scipy_method)
-    return assemble_result(tables, times, y_out, failure=failure, n_rhs=n_rhs,
-                           integrator="scipy", **common)
+            return assemble_result(setup, IntegrationOutcome(*_run_fixed(
+                c, cuts, z0, times, rtol, atol_v, max_steps, tables.kernel_args(),
+                tables.work_arrays())))
+    return assemble_result(setup, integrate_scipy(tables, coef_fn, cuts, z0, times, rtol,
+                                                  atol_v, scipy_method))
 
 
 def stationary_closure(tables: ClosureTables, coef, z_guess, *, xtol: float = 1e-13

@@ -20,22 +20,24 @@ with the expectations taken under N(mu, P). Two routes compute E[c] and B:
     :func:`model.drift_into` and :func:`model.jacobian_into`.
 
 The cable-car system is integrated over the travel profile and restarted at its breakpoints
-(the coefficients jump there; each piece sees one-sided coefficients). ``method="compiled"``
+(the coefficients jump there; each piece sees one-sided coefficients). ``integrator="compiled"``
 runs the whole adaptive integration in numba (:mod:`building_sway.moments.ode`, cached on disk);
-``method="scipy"`` is the reference path (``scipy.integrate.solve_ivp``, DOP853). The state
+``integrator="scipy"`` is the reference path (``scipy.integrate.solve_ivp``, DOP853). The state
 integrated is [mu, upper triangle of P], so P is symmetric by construction; it is checked
 positive semi-definite at every output time.
 
 Initial state (MODEL.md section 3): rope and car at rest, the filter at v0 = 0,
 v0' = A0 Omega0, X = 0 (:func:`building_sway.sway.initial_state`), zero covariance.
 
-Compiled code: the drivers ``_run_closed`` / ``_run_cubature`` are module-level
-``numba.njit(cache=True)`` functions that inline :func:`building_sway.moments.ode.dopri5` with the
-right-hand side as a global, so they load from numba's disk cache in a new process (about
-0.3 s for the first call instead of several seconds of compilation). Numba keys that cache on
-this file only, although model.py, gaussian.py and ode.py are compiled into it; the caches are
-therefore stamped with a hash of all four files on first use (``_stamp_caches``), so an edit
-to the model recompiles instead of running stale code.
+Compiled code: the drivers of :mod:`building_sway.moments.el_kernels` are module-level
+``numba.njit(cache=True)`` functions that inline
+:func:`building_sway.moments.ode.dopri5_pieces` with the right-hand side as a global, so a
+new process loads them from numba's disk cache instead of compiling them. Numba keys that
+cache on the defining file only, although model.py, profile.py, gaussian.py and ode.py are
+compiled into it; the caches are stamped with a hash of all those files at import
+(:func:`building_sway.jit.stamp_caches`), so an edit to the model recompiles instead of
+running stale code. Timings (warm, first call, scipy): BENCHMARKS.md
+(``bench/el_bench.py``).
 
 Generic systems (any polynomial drift, e.g. the Duffing oscillator) go through
 :func:`integrate_moments` with :func:`gaussian_expected_drift` (scipy; the reference path).
@@ -53,17 +55,18 @@ import numpy as np
 from . import gaussian, ode
 from .. import model, sway
 from .el_kernels import (
-    _first_non_psd, _pack, _piece_kinematics, _run_closed, _run_cubature, _unpack,
+    _first_non_psd, _pack, _run_closed, _run_cubature, _unpack,
     closed_form_moments_into,
 )
-from .el_kernels import stamp_caches as _stamp_caches
 from ..errors import ParameterError
-from ..params import Parameters, range_error
-from ..profile import TravelProfile
+from ..params import Parameters
+from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
+from ..results import StatisticsResult
+from ..validation import choice, integer, positive, range_error, resolve_times
 
 __all__ = [
     "ROUTES",
-    "METHODS",
+    "INTEGRATORS",
     "DEFAULT_RTOL",
     "DEFAULT_ATOL",
     "PSD_SAFETY",
@@ -81,7 +84,7 @@ __all__ = [
 ]
 
 ROUTES = ("auto", "closed_form", "cubature")
-METHODS = ("compiled", "scipy")
+INTEGRATORS = ("compiled", "scipy")
 
 #: Default tolerances of the moment integration (mixed error norm of :mod:`building_sway.moments.ode`
 #: on [mean, upper triangle of P]). On the paper's case, tightening both 100x changes every
@@ -100,8 +103,10 @@ PSD_SAFETY = 10.0
 
 # --- result -------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class MomentResult:
-    """Means and covariances of the Gaussian moment equations on an output grid.
+class MomentResult(StatisticsResult):
+    """Means and covariances of moment equations on an output grid (the result protocol of
+    :class:`building_sway.results.StatisticsResult`: ``index``, ``mean``, ``variance``,
+    ``std`` by state label).
 
     Attributes
     ----------
@@ -115,10 +120,14 @@ class MomentResult:
         Cov[Y](t), exactly symmetric (the upper triangle is integrated).
     params : Parameters or None
         The model parameters (None for a generic system).
-    route : str
-        ``"closed_form"``, ``"cubature"`` or ``"generic"``.
     method : str
-        ``"compiled"`` or ``"scipy"``.
+        What was computed: ``"gaussian"`` (equivalent linearization, the Gaussian closure) or
+        ``"cumulant2"``, ``"cumulant3"``, ``"cumulant4"`` (cumulant neglect of that order).
+    route : str or None
+        How the Gaussian expectations were taken: ``"closed_form"``, ``"cubature"`` or
+        ``"generic"``; None for a cumulant-neglect closure.
+    integrator : str
+        How it was integrated: ``"compiled"`` or ``"scipy"``.
     success : bool
         Integration finished and every covariance passed the positive semi-definiteness
         check (:data:`PSD_SAFETY`).
@@ -130,7 +139,7 @@ class MomentResult:
     n_rhs : int
         Right-hand-side evaluations.
     n_steps : int
-        Accepted steps (compiled method; 0 for scipy).
+        Accepted steps (compiled integrator; 0 for scipy).
     """
 
     times: np.ndarray
@@ -138,8 +147,9 @@ class MomentResult:
     means: np.ndarray
     covariances: np.ndarray
     params: Parameters | None
-    route: str
     method: str
+    route: str | None
+    integrator: str
     success: bool
     message: str
     rtol: float
@@ -148,25 +158,15 @@ class MomentResult:
     n_rhs: int = 0
     n_steps: int = 0
 
-    def index(self, label: str) -> int:
-        """Position of a state ``label`` in the state vector."""
-        try:
-            return self.labels.index(label)
-        except ValueError:
-            raise KeyError(f"no state {label!r}; states: {', '.join(self.labels)}") from None
-
-    def mean(self, label: str) -> np.ndarray:
-        """E[label](t), shape (n_t,)."""
-        return self.means[:, self.index(label)]
+    @property
+    def variances(self) -> np.ndarray:
+        """Var[Y](t), shape (n_t, n): the diagonals of :attr:`covariances`."""
+        return np.diagonal(self.covariances, axis1=1, axis2=2)
 
     def variance(self, label: str) -> np.ndarray:
         """Var[label](t), shape (n_t,)."""
         i = self.index(label)
         return self.covariances[:, i, i]
-
-    def std(self, label: str) -> np.ndarray:
-        """Standard deviation of ``label``, shape (n_t,)."""
-        return np.sqrt(np.maximum(self.variance(label), 0.0))
 
     def covariance(self, label_a: str, label_b: str) -> np.ndarray:
         """Cov[label_a, label_b](t), shape (n_t,)."""
@@ -270,10 +270,9 @@ def gaussian_expected_drift(drift: Callable, jacobian: Callable, *, rule: str = 
     return expected_drift
 
 
-def _finish(times, means, covs, labels, params, route, method, ok, message, rtol, atol, n_rhs,
-            n_steps, B=None) -> MomentResult:
+def _finish(times, means, covs, labels, params, route, integrator, ok, message, rtol, atol,
+            n_rhs, n_steps, B=None) -> MomentResult:
     """The result, after the positive semi-definiteness check of every output covariance."""
-    _stamp_caches()
     if ok:
         if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covs))):
             ok, message = False, "non-finite means or covariances in the output"
@@ -287,7 +286,8 @@ def _finish(times, means, covs, labels, params, route, method, ok, message, rtol
                            f"(eigenvalues of P from {w[0]:.3g} to {w[-1]:.3g}): beyond the "
                            f"integration tolerance (PSD_SAFETY = {PSD_SAFETY:g})")
     return MomentResult(times=times, labels=tuple(labels), means=means, covariances=covs,
-                        params=params, route=route, method=method, success=bool(ok),
+                        params=params, method="gaussian", route=route,
+                        integrator=integrator, success=bool(ok),
                         message=message, rtol=float(rtol), atol=float(atol), B=B,
                         n_rhs=int(n_rhs), n_steps=int(n_steps))
 
@@ -329,8 +329,6 @@ def integrate_moments(expected_drift: Callable, diffusion, mean0, cov0, times, *
     -------
     MomentResult
     """
-    from scipy.integrate import solve_ivp
-
     d = np.asarray(diffusion, dtype=float)
     mean0 = np.asarray(mean0, dtype=float)
     n = mean0.shape[0]
@@ -346,32 +344,23 @@ def integrate_moments(expected_drift: Callable, diffusion, mean0, cov0, times, *
     z = _pack(mean0, 0.5 * (cov0 + cov0.T))
     out = np.full((times.size, z.size), np.nan)
     out[0] = z
-    ok, message, n_rhs = True, "integration successful", 0
     B_out = np.full((times.size, n, n), np.nan) if return_B else None
-    for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-        def rhs(t, zz, piece=piece):
-            mu, P = _unpack(zz, n)
-            ec, B = expected_drift(t, mu, P, piece)
-            dP = B @ P + P @ B.T + dd
-            return np.concatenate([ec, dP[iu]])
 
-        sel = (times > a) & (times <= b) if piece > 0 else (times >= a) & (times <= b)
-        t_eval = times[sel]
-        if t_eval.size == 0 or t_eval[-1] != b:
-            t_eval = np.append(t_eval, b)  # the end state of the piece starts the next one
-        sol = solve_ivp(rhs, (a, b), z, method=scipy_method, rtol=rtol, atol=atol,
-                        t_eval=t_eval)
-        n_rhs += sol.nfev
-        if not sol.success:
-            ok = False
-            message = f"scipy {scipy_method} failed at t = {sol.t[-1]:.6g} s: {sol.message}"
-            break
-        out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
-        z = sol.y[:, -1]
-        if return_B:
-            for i in np.flatnonzero(sel):
-                mu, P = _unpack(out[i], n)
-                B_out[i] = expected_drift(times[i], mu, P, piece)[1]
+    def rhs(t, zz, piece):
+        mu, P = _unpack(zz, n)
+        ec, B = expected_drift(t, mu, P, piece)
+        dP = B @ P + P @ B.T + dd
+        return np.concatenate([ec, dP[iu]])
+
+    def record_B(piece, sel):
+        for i in np.flatnonzero(sel):
+            mu, P = _unpack(out[i], n)
+            B_out[i] = expected_drift(times[i], mu, P, piece)[1]
+
+    n_rhs, _, failure = ode.solve_ivp_pieces(rhs, cuts, z, times, out, rtol=rtol, atol=atol,
+                                             method=scipy_method,
+                                             after_piece=record_B if return_B else None)
+    ok, message = failure is None, failure or "integration successful"
     means, covs = _unpack(out, n)
     return _finish(times, means, covs, labels, params, route, "scipy", ok, message, rtol, atol,
                    n_rhs, 0, B_out)
@@ -387,12 +376,13 @@ def initial_moments(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     return mu0, np.zeros((n, n))
 
 
-def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarray]:
-    """A ``coefficient_hook`` that switches the non-linear terms off.
+def linear_coefficient_hook(n_modes: int = 1) -> Callable[[float, np.ndarray], np.ndarray]:
+    """A ``coefficient_hook`` ``hook(t, coef) -> coef`` that switches the non-linear terms off.
 
     Zeroes the KAP (q^3), GAM (u_M q), EPS (v0^2 q), ETA (q^2 in the car) and RHO (v0^2 in the
-    car) blocks of the packed coefficient vector: the remaining drift is linear, and the
-    moment equations must reproduce the exact linear (Lyapunov / Van Loan) answer.
+    car) blocks of the packed coefficient vector (any leading axes; ``t`` [s] is not used):
+    the remaining drift is linear, and the moment equations must reproduce the exact linear
+    (Lyapunov / Van Loan) answer.
     """
     D, S, KAP, GAM, EPS, B0, B1, B2, ETA, CM, KM, RHO, F1, F2, ALPHA = \
         model.coefficient_offsets(n_modes)
@@ -404,41 +394,18 @@ def linear_coefficient_hook(n_modes: int = 1) -> Callable[[np.ndarray], np.ndarr
     mask[ETA:ETA + n_modes] = 0.0
     mask[RHO] = 0.0
 
-    def hook(coef: np.ndarray) -> np.ndarray:
+    def hook(t, coef: np.ndarray) -> np.ndarray:
         return coef * mask
 
     return hook
 
 
-def _pieces(profile, t0: float, t1: float) -> np.ndarray:
-    """Rows (t_start, t_end, L, V, a) of constant-acceleration pieces covering [t0, t1]."""
-    rows = []
-    for sg in profile.segments:
-        a = max(t0, sg.t_start)
-        b = min(t1, sg.t_end)
-        if b > a:
-            L, V, acc = _piece_kinematics(a, sg.t_start, sg.length, sg.speed, sg.accel)
-            rows.append((a, b, L, V, acc))
-    return np.array(rows, dtype=float)
-
-
-def _check_choice(name, value, choices):
-    if value not in choices:
-        raise range_error(name, value, "-", "one of " + ", ".join(repr(c) for c in choices))
-
-
-def _check_tol(name, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise range_error(name, value, "-", "(0, inf)")
-    return float(value)
-
-
 def equivalent_linearization(params: Parameters | None = None, *, t_end: float = 60.0,
                              dt_output: float = 0.05, times=None, route: str = "auto",
-                             method: str = "compiled", rtol: float = DEFAULT_RTOL,
+                             integrator: str = "compiled", rtol: float = DEFAULT_RTOL,
                              atol: float = DEFAULT_ATOL, rule: str = "degree3",
                              profile: TravelProfile | None = None,
-                             coefficient_hook: Callable[[np.ndarray], np.ndarray] | None = None,
+                             coefficient_hook: Callable | None = None,
                              return_B: bool = False, max_steps: int = 2_000_000
                              ) -> MomentResult:
     """Mean and covariance of the cable-car state by equivalent linearization.
@@ -459,7 +426,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     route : {"auto", "closed_form", "cubature"}
         E[c] and B from (4.5)/(4.18) (N = 1) or by exact cubature (any N); "auto" picks
         "closed_form" for N = 1.
-    method : {"compiled", "scipy"}
+    integrator : {"compiled", "scipy"}
         numba Dormand-Prince 5(4) (:mod:`building_sway.moments.ode`) or scipy DOP853 (reference).
     rtol, atol : float
         Tolerances of the mixed error norm on the packed state [mean, upper triangle of P]
@@ -468,12 +435,12 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     rule : {"degree3", "degree5"}
         Cubature rule (route "cubature"); both are exact here.
     profile : TravelProfile, optional
-        Travel profile (default ``TravelProfile(params.profile)``); any object with
-        ``segments`` (:class:`building_sway.profile.Segment`) works.
+        Travel profile (default ``TravelProfile(params.profile)``); any object with its
+        ``pieces(t0, t1)`` (:meth:`building_sway.profile.TravelProfile.pieces`) works.
     coefficient_hook : callable, optional
-        Test seam: ``hook(coef) -> coef`` applied to every packed coefficient vector before
-        use (e.g. :func:`linear_coefficient_hook`). A Python callable, so it needs
-        ``method="scipy"``.
+        Test seam: ``hook(t, coef) -> coef`` applied to every packed coefficient vector
+        before use, ``t`` [s] the time it is at (e.g. :func:`linear_coefficient_hook`). A
+        Python callable, so it needs ``integrator="scipy"``.
     return_B : bool
         Also return the equivalent matrix B(t) at the output times.
     max_steps : int
@@ -485,25 +452,24 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
         ``success=False`` (with the message) if the integration failed or a covariance lost
         positive semi-definiteness beyond the integration tolerance (:data:`PSD_SAFETY`).
     """
-    from ..deterministic import resolve_times
-
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise range_error("params", params, "-", "a building_sway.params.Parameters")
-    _check_choice("route", route, ROUTES)
-    _check_choice("method", method, METHODS)
-    _check_choice("rule", rule, tuple(gaussian.RULES))
-    rtol = _check_tol("rtol", rtol)
-    atol = _check_tol("atol", atol)
+    choice("route", route, ROUTES)
+    choice("integrator", integrator, INTEGRATORS)
+    choice("rule", rule, tuple(gaussian.RULES))
+    rtol = positive("rtol", rtol)
+    atol = positive("atol", atol)
+    max_steps = integer("max_steps", max_steps, lo=1)
     n_modes = params.rope.n_modes
     if route == "auto":
         route = "closed_form" if n_modes == 1 else "cubature"
     if route == "closed_form" and n_modes != 1:
         raise range_error("route", route, "-", "'cubature' or 'auto' for n_modes > 1",
                           f"the closed form (4.18) is for N = 1, n_modes = {n_modes}")
-    if coefficient_hook is not None and method != "scipy":
+    if coefficient_hook is not None and integrator != "scipy":
         raise range_error("coefficient_hook", coefficient_hook, "-",
-                          "None with method='compiled'; a hook needs method='scipy'")
+                          "None with integrator='compiled'; a hook needs integrator='scipy'")
     times = resolve_times(times, t_end, dt_output)
     profile = TravelProfile(params.profile) if profile is None else profile
     alpha = sway.filter_alpha(params.sway)
@@ -511,19 +477,19 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     d = model.diffusion(n_modes, alpha, params.sway.spectral_level)
     mu0, P0 = initial_moments(params)
     labels = model.state_labels(n_modes)
-    pieces = _pieces(profile, float(times[0]), float(times[-1]))
+    pieces = profile.pieces(float(times[0]), float(times[-1]))
     unit_points, weights = gaussian.unit_rule(len(labels), rule)
 
-    if method == "scipy":
+    if integrator == "scipy":
         n_coef = model.n_coefficients(n_modes)
         fixed_route = route
 
         def expected_drift(t, mean, cov, piece):
             row = pieces[piece]
-            L, V, a = _piece_kinematics(t, row[0], row[2], row[3], row[4])
+            L, V, a = kinematics(t, row[0], row[2], row[3], row[4])
             coef = model.coefficients_into(consts, n_modes, L, V, a, np.empty(n_coef))
             if coefficient_hook is not None:
-                coef = np.asarray(coefficient_hook(coef), dtype=float)
+                coef = np.asarray(coefficient_hook(t, coef), dtype=float)
             return linearized_drift(coef, mean, cov, route=fixed_route, rule=rule)
 
         return integrate_moments(expected_drift, d, mu0, P0, times,
@@ -531,15 +497,14 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
                                  labels=labels, params=params, route=route,
                                  return_B=return_B)
 
-    _stamp_caches()
     z0 = _pack(mu0, P0)
     atol_v = np.full(z0.size, atol)
     if route == "closed_form":
         means, covs, status, t_reached, n_steps, n_rhs = _run_closed(
-            consts, d, pieces, z0, times, rtol, atol_v, int(max_steps))
+            consts, d, pieces, z0, times, rtol, atol_v, max_steps)
     else:
         means, covs, status, t_reached, n_steps, n_rhs = _run_cubature(
-            consts, n_modes, d, pieces, z0, times, rtol, atol_v, int(max_steps), unit_points,
+            consts, n_modes, d, pieces, z0, times, rtol, atol_v, max_steps, unit_points,
             weights)
     ok = status == 0
     message = ode.STATUS_MESSAGES[int(status)]
@@ -549,9 +514,7 @@ def equivalent_linearization(params: Parameters | None = None, *, t_end: float =
     if return_B and ok:
         # B(t) of Eq. (4.17) at the output times, one-sided like the integration: a time on a
         # breakpoint belongs to the piece ending there
-        rows = np.clip(np.searchsorted(pieces[:, 0], times, side="left") - 1, 0, len(pieces) - 1)
-        L, V, a = _piece_kinematics(times, pieces[rows, 0], pieces[rows, 2], pieces[rows, 3],
-                                    pieces[rows, 4])
+        L, V, a = piece_kinematics(pieces, piece_rows(pieces, times), times)
         coef = model.coefficients_into(consts, n_modes, L, V, a,
                                        np.empty((times.size, model.n_coefficients(n_modes))))
         B = linearized_drift(coef, means, covs, route=route, rule=rule)[1]
@@ -587,7 +550,7 @@ def el_rel_accuracy(params: Parameters | None = None, *, rtol: float = DEFAULT_R
     """el_rel_accuracy: the largest change of any mean or variance curve, relative to that
     curve's peak, when both tolerances are tightened by ``factor`` (default 100x).
 
-    ``kwargs`` go to :func:`equivalent_linearization` (route, method, t_end, ...).
+    ``kwargs`` go to :func:`equivalent_linearization` (route, integrator, t_end, ...).
     """
     base = equivalent_linearization(params, rtol=rtol, atol=atol, **kwargs)
     fine = equivalent_linearization(params, rtol=rtol / factor, atol=atol / factor, **kwargs)

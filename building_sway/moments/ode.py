@@ -1,20 +1,34 @@
-"""A compiled adaptive Runge-Kutta integrator (Dormand-Prince 5(4) with dense output).
+"""A compiled adaptive Runge-Kutta integrator (Dormand-Prince 5(4) with dense output) and
+its piecewise driver over the travel profile.
 
-Why not scipy: the moment equations of equivalent linearization are a small system (35
-equations for N = 1) whose compiled right-hand side costs about 0.25 microseconds; scipy's
-``solve_ivp`` spends orders of magnitude more per step in Python (the paper's case: about
-3 s with DOP853 against about 6 ms here). Here the *whole* loop -- stages, error control,
-dense output onto the output grid -- is numba code.
+Why not scipy: the moment equations are small systems (35 equations of equivalent
+linearization for N = 1) whose compiled right-hand side is far cheaper than the Python work
+``scipy.integrate.solve_ivp`` does per step. Here the *whole* loop -- stages, error control,
+dense output onto the output grid, the restarts at the profile's breakpoints -- is numba
+code (the timings against scipy: BENCHMARKS.md, ``bench/el_bench.py --scipy``).
+
+Driving it piece by piece
+-------------------------
+The coefficients jump at the breakpoints of the travel profile (the acceleration switches),
+so every solver restarts there and each piece sees one-sided coefficients.
+:func:`dopri5_pieces` is that loop, once for every engine: before each piece it copies the
+piece's row ``(t_start, t_end, L, V, a)`` (:meth:`building_sway.profile.TravelProfile.pieces`)
+into an array the right-hand side reads through ``args`` and evaluates with
+:func:`building_sway.profile.kinematics`; it carries the state and the step size across
+pieces and stops at the first failure. :func:`solve_ivp_pieces` is the same loop over
+scipy's ``solve_ivp`` (the reference paths, and Python right-hand sides).
 
 How it is compiled and cached
 -----------------------------
-:func:`dopri5` is ``numba.njit(inline="always")`` and takes the right-hand side as its first
-argument. A caller writes a module-level ``@numba.njit(cache=True)`` function that calls
-``dopri5(my_rhs, ...)`` with ``my_rhs`` a *global* jitted function: numba inlines the
-integrator into the caller and resolves ``my_rhs`` statically, so the caller caches on disk
-(a jitted function passed as a run-time *argument* of a cached function, or captured by a
-factory closure, would make numba recompile in every process). :func:`dopri5` can also be
-called directly from Python with any jitted ``rhs`` (compiled per process; for tests).
+:func:`dopri5` and :func:`dopri5_pieces` are ``numba.njit(inline="always")`` and take the
+right-hand side as their first argument. A caller writes a module-level
+``@numba.njit(cache=True)`` function that calls ``dopri5_pieces(my_rhs, ...)`` with
+``my_rhs`` a *global* jitted function: numba inlines the integrator into the caller and
+resolves ``my_rhs`` statically, so the caller caches on disk (a jitted function passed as a
+run-time *argument* of a cached function, or captured by a factory closure, would make numba
+recompile in every process). The caller's disk cache must be stamped with this file too
+(:func:`building_sway.jit.stamp_caches`). :func:`dopri5` can also be called directly from
+Python with any jitted ``rhs`` (compiled per process; for tests).
 
 Method
 ------
@@ -39,7 +53,7 @@ from .. import jit
 
 numba = jit.require_numba()
 
-__all__ = ["dopri5", "STATUS_MESSAGES"]
+__all__ = ["dopri5", "dopri5_pieces", "solve_ivp_pieces", "STATUS_MESSAGES"]
 
 STATUS_MESSAGES = {
     0: "integration successful",
@@ -282,3 +296,127 @@ def dopri5(rhs, args, t0, t1, y0, t_out, y_out, i_out, rtol, atol, h_init, h_max
             h = h / min(1.0 / _FAC_MIN, fac11 / _SAFETY)
             last_rejected = True
     return y, i_out, status, t, h, n_acc, n_rej, n_rhs
+
+
+@numba.njit(inline="always")
+def dopri5_pieces(rhs, args, piece, pieces, z0, t_out, rtol, atol, max_steps):
+    """Integrate y' = rhs(t, y) over consecutive pieces, restarting at each piece's start.
+
+    Before piece ``s`` the row ``pieces[s]`` is copied into ``piece``, which ``rhs`` reads
+    through ``args`` (e.g. the travel profile's L, V, a at the piece's start,
+    :meth:`building_sway.profile.TravelProfile.pieces`); the piece is integrated over
+    ``[pieces[s, 0], pieces[s, 1]]`` by :func:`dopri5`, continuing with the state and the
+    step size the previous piece ended with. The integration stops at the first failure.
+
+    Parameters
+    ----------
+    rhs : numba-jitted function
+        ``rhs(t, y, args, out)`` as for :func:`dopri5`.
+    args : tuple
+        Passed to ``rhs``; holds ``piece`` when ``rhs`` needs the row of its piece.
+    piece : ndarray (m,)
+        Filled with the current row of ``pieces``.
+    pieces : ndarray (n_pieces, m), m >= 2
+        Rows ``(t_start, t_end, ...)`` [s], consecutive (``pieces[s, 1] == pieces[s + 1, 0]``).
+    z0 : ndarray (n,)
+        State at ``pieces[0, 0]``.
+    t_out : ndarray (n_out,)
+        Increasing output times [s].
+    rtol : float
+        Relative tolerance.
+    atol : ndarray (n,)
+        Absolute tolerances.
+    max_steps : int
+        Largest number of accepted steps over all pieces (each piece may attempt the rest).
+
+    Returns
+    -------
+    y_out : ndarray (n_out, n)
+        States at ``t_out`` (nan where not reached).
+    status : int
+        See :data:`STATUS_MESSAGES` (of the piece that stopped, or 0).
+    t : float
+        Time reached [s].
+    n_accepted, n_rhs : int
+        Accepted steps and right-hand-side evaluations over all pieces.
+    """
+    y_out = np.full((t_out.shape[0], z0.shape[0]), np.nan)
+    z = z0.copy()
+    i_out = 0
+    h = 0.0
+    status = 0
+    n_acc = 0
+    n_rhs = 0
+    t = pieces[0, 0]
+    for s in range(pieces.shape[0]):
+        for k in range(pieces.shape[1]):
+            piece[k] = pieces[s, k]
+        z, i_out, status, t, h, na, nr, nf = dopri5(
+            rhs, args, pieces[s, 0], pieces[s, 1], z, t_out, y_out, i_out, rtol, atol, h,
+            np.inf, max_steps - n_acc)
+        n_acc += na
+        n_rhs += nf
+        if status != 0:
+            break
+    return y_out, status, t, n_acc, n_rhs
+
+
+def solve_ivp_pieces(rhs, cuts, z0, times, out, *, rtol, atol, method: str = "DOP853",
+                     after_piece=None) -> tuple[int, float, str | None]:
+    """Integrate y' = rhs(t, y, piece) with ``scipy.integrate.solve_ivp`` piece by piece.
+
+    Piece ``k`` is ``[cuts[k], cuts[k + 1]]`` and starts from the state the previous one ended
+    with; its output rows are the ``times`` it covers (the first piece includes its start, the
+    others their end only: a time on a breakpoint belongs to the piece ending there, as in
+    :func:`dopri5_pieces`). The integration stops at the first failure.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, y, piece) -> dy/dt`` (``piece`` the index of the current piece).
+    cuts : sequence of float
+        Increasing piece boundaries [s], from ``times[0]`` to ``times[-1]``.
+    z0 : ndarray (n,)
+        State at ``cuts[0]``.
+    times : ndarray (n_t,)
+        Increasing output times [s].
+    out : ndarray (n_t, n)
+        Output rows, written in place where a piece succeeds.
+    rtol, atol : float or ndarray
+        ``solve_ivp`` tolerances.
+    method : str
+        ``solve_ivp`` method.
+    after_piece : callable, optional
+        ``after_piece(piece, sel)`` after each successful piece, ``sel`` the boolean mask of
+        the output rows it wrote.
+
+    Returns
+    -------
+    n_rhs : int
+        Right-hand-side evaluations.
+    t_reached : float
+        Time reached [s].
+    failure : str or None
+        ``"scipy <method> failed at t = ... s: <reason>"``, or None on success.
+    """
+    from scipy.integrate import solve_ivp
+
+    z = z0
+    n_rhs, t_reached, failure = 0, float(cuts[0]), None
+    for piece, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
+        sel = (times > a) & (times <= b) if piece > 0 else (times >= a) & (times <= b)
+        t_eval = times[sel]
+        if t_eval.size == 0 or t_eval[-1] != b:
+            t_eval = np.append(t_eval, b)  # the end state of the piece starts the next one
+        sol = solve_ivp(rhs, (a, b), z, method=method, rtol=rtol, atol=atol, t_eval=t_eval,
+                        args=(piece,))
+        n_rhs += sol.nfev
+        t_reached = float(sol.t[-1])
+        if not sol.success:
+            failure = f"scipy {method} failed at t = {sol.t[-1]:.6g} s: {sol.message}"
+            break
+        out[sel] = sol.y.T[:int(np.count_nonzero(sel))]
+        z = sol.y[:, -1]
+        if after_piece is not None:
+            after_piece(piece, sel)
+    return n_rhs, t_reached, failure
