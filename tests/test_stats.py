@@ -223,7 +223,7 @@ def test_ensemble_statistics_columns():
     assert_allclose(cols["var_uM"], y[:, :, 1].var(axis=0, ddof=1), rtol=1e-12, atol=0.0)
     assert_allclose(cols["se_mean_q1"], rm.se_mean[:, 0], rtol=0.0, atol=0.0)
     assert res.index("uM") == 1
-    with pytest.raises(KeyError, match="known"):
+    with pytest.raises(KeyError, match="no .v0. in this result; labels: q1, uM"):
         res.index("v0")
     with pytest.raises(AttributeError):
         res.n_samples = 3  # frozen
