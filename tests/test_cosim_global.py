@@ -28,7 +28,7 @@ REC = ("lag1.y", "lag2.y")
 
 @pytest.fixture(scope="module")
 def weak_lags(small_fmus, tmp_path_factory):
-    path = write_pair_system(tmp_path_factory.mktemp("global") / "weak.ssp", small_fmus["lag"],
+    path = write_pair_system(tmp_path_factory.mktemp("global") / "weak.ssp", small_fmus["probe"],
                              WEAK, x0=Z0)
     with load_system(path) as system:
         yield system
@@ -119,7 +119,10 @@ def test_reaches_the_tolerance_with_fewer_steps_than_the_fixed_step(weak_lags):
     for j, c in enumerate(REC):
         at = np.abs(res.values()[rows, j] - exact[rows, j])
         assert np.max(res.error_estimates[c]) == pytest.approx(np.max(at), rel=0.1), c
-    h, n = WEAK.coarsest_step_within(Z0, exact, step, true_err)
+    # the fixed step of that accuracy takes more than 3/2 of these FMU steps (two FMUs):
+    # searched only up to that bound
+    h, n = WEAK.coarsest_step_within(Z0, exact, step, true_err,
+                                     max_steps=3 * res.n_fmu_steps // 2)
     assert res.n_fmu_steps < 2 * n / 3, (res.n_fmu_steps, 2 * n)
 
 
@@ -180,7 +183,7 @@ def test_diverging_coarse_chains_refine_until_stable(small_fmus, tmp_path, limit
     far from 1 but approaching it (15.7, 5.7, 1.6 in a row with the limit 1e10: not a
     reason to stop). Whatever the limit, the result then meets the tolerance on the exact
     solution."""
-    path = write_pair_system(tmp_path / "strong.ssp", small_fmus["lag"], STRONG, x0=(1.0, 0.0))
+    path = write_pair_system(tmp_path / "strong.ssp", small_fmus["probe"], STRONG, x0=(1.0, 0.0))
     with load_system(path) as system:
         res = run_cosim(system, _global(0.2, 10.0, 1e-4, output_limit=limit))
     assert res.success, res.message
@@ -203,7 +206,7 @@ def test_a_diverging_system_stops_the_run(small_fmus, tmp_path, record_every):
     extrapolated value is checked before the h chain itself passes the limit (8.0 s)."""
     unstable = LinearPair(a1=1.0, k1=2.0, a2=1.0, k2=2.0)
     assert not unstable.continuous_stable
-    path = write_pair_system(tmp_path / "unstable.ssp", small_fmus["lag"], unstable,
+    path = write_pair_system(tmp_path / "unstable.ssp", small_fmus["probe"], unstable,
                              x0=(1.0, 0.0))
     with load_system(path) as system:
         res = run_cosim(system, _global(0.1, 20.0, 1e-3, output_limit=1e3,

@@ -118,15 +118,19 @@ class LinearPair:
         return out
 
     def coarsest_step_within(self, z0, exact: np.ndarray, out: float, accuracy: float,
-                             algorithm: str = "jacobi", *, max_halvings: int = 24
-                             ) -> tuple[float, int]:
+                             algorithm: str = "jacobi", *, max_halvings: int = 24,
+                             max_steps: int | None = None) -> tuple[float, int]:
         """The coarsest fixed step h = out / 2^j whose co-simulation (:meth:`recursion`)
         is within ``accuracy`` of ``exact`` (shape ``(n_out + 1, 2)``, on the grid of
         ``out``) at every output point; returns ``(h, steps from 0 to the end)``.
-        ``ValueError`` if even out / 2^max_halvings is not."""
+        ``ValueError`` if even out / 2^max_halvings is not. With ``max_steps``, the search
+        stops at the first step count beyond it: the ``(h, n)`` returned then is a bound,
+        the step of that accuracy needs more than ``max_steps`` steps."""
         n_out = len(exact) - 1
         for j in range(max_halvings + 1):
             h, n = out / 2 ** j, n_out * 2 ** j
+            if max_steps is not None and n > max_steps:
+                return h, n
             if np.max(np.abs(self.recursion(z0, h, n, algorithm)[:: 2 ** j] - exact)) <= accuracy:
                 return h, n
         raise ValueError(f"accuracy = {accuracy!r} is invalid: not reached by any fixed step "
