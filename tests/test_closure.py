@@ -90,6 +90,7 @@ def _with_modes(n_modes: int) -> Parameters:
     return dataclasses.replace(P, rope=dataclasses.replace(P.rope, n_modes=n_modes))
 
 
+@pytest.mark.slow
 def test_car_frame_is_an_exact_change_of_variables():
     """Integrate the deterministic drift in both coordinates over an accelerating piece and a
     cruise piece; the forward map (Q.1) of Y(t) must be Ytil(t)."""
@@ -360,6 +361,7 @@ def _isserlis_error(tables, res):
 
 
 @pytest.mark.parametrize("coordinates", ["original", "quasi_static"])
+@pytest.mark.slow
 def test_linear_limit_equals_exact_linear_solution(coordinates):
     length, t_end, h = 60.0, 6.0, 0.05
     hook = el.linear_coefficient_hook(1)
@@ -386,6 +388,7 @@ def test_linear_limit_equals_exact_linear_solution(coordinates):
         assert err3 < 1e-7 and err4 < 1e-7
 
 
+@pytest.mark.slow
 def test_gaussian_initial_moments_stay_gaussian_for_a_linear_system():
     hook = el.linear_coefficient_hook(1)
     coef = hook(0.0, model.coefficients(P, 40.0, 0.0, 0.0, filter_alpha=ALPHA))

@@ -53,6 +53,7 @@ def test_ensemble_matches_in_process_montecarlo(narrowband_ssp):
         assert np.all(cos.variance(label)[1:] > 0)
 
 
+@pytest.mark.slow
 def test_ensemble_is_bit_identical_for_any_worker_count(narrowband_ssp):
     master = MasterConfig(step=0.05, t_end=0.5)
     one = run_cosim_ensemble(narrowband_ssp, EnsembleConfig(master=master, n_samples=5, seed=3,

@@ -176,6 +176,7 @@ def test_discarded_steps_halve_h(small_fmus, tmp_path):
 
 
 @pytest.mark.parametrize("limit", [5.0, 1e3, 1e10])
+@pytest.mark.slow
 def test_diverging_coarse_chains_refine_until_stable(small_fmus, tmp_path, limit):
     """Jacobi on the strong pair is stable only for h < 0.0200007 s, and the first h is
     0.1 s: h is halved while chains pass the output limit disagreeing (a coupling

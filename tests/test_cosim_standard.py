@@ -64,6 +64,7 @@ def test_standard_system_file(harmonic_ssp):
         assert system.description.step == H and system.description.stop_time == T_END
 
 
+@pytest.mark.slow
 def test_master_equals_libcosimpy(harmonic_ssp, harmonic_run):
     """libcosim's fixed-step (Jacobi) algorithm on the same .ssp: equal to round-off."""
     pytest.importorskip("libcosimpy")
@@ -207,6 +208,7 @@ def _run(argv):
     return args.func(args)
 
 
+@pytest.mark.slow
 def test_cli_system_cosim_and_ensemble(tmp_path, capsys):
     ssp = tmp_path / "nb.ssp"
     assert _run(["system", "--mode", "narrowband", "--seed", "3", "--set", "car_mass=600",

@@ -22,6 +22,7 @@ def paper_case():
     return solve_deterministic(P)
 
 
+@pytest.mark.slow
 def test_default_tolerance_is_converged(paper_case):
     """Halving the tolerances changes q by less than 1e-8 m (the solver's stated accuracy)."""
     half = solve_deterministic(P, rtol=DEFAULT_RTOL / 2, atol=DEFAULT_ATOL / 2)
@@ -30,6 +31,7 @@ def test_default_tolerance_is_converged(paper_case):
     assert np.max(np.abs(half.value("uM") - paper_case.value("uM"))) < 1e-9
 
 
+@pytest.mark.slow
 def test_independent_implicit_integrator_with_restarts_agrees():
     """Radau with the analytic Jacobian, restarted by hand at each breakpoint, on the numpy
     (not compiled) model core: the same trajectory to 1e-7 m over the first 8 s, which

@@ -30,6 +30,7 @@ def _variables(root):
 
 
 @pytest.mark.parametrize("name", ["CableCar", "BuildingSway"])
+@pytest.mark.slow
 def test_validate_fmu_reports_no_problem(fmus, name):
     assert validate_fmu(str(fmus[name].path)) == []
 
@@ -206,6 +207,7 @@ def test_catalogue_entries_are_checked():
         _check_slave(lag, "class Other(SlaveBase):\n    pass\n")
 
 
+@pytest.mark.slow
 def test_n_modes_build_option(fmus, tmp_path):
     """A second build (N = 2) gets its own module and package names, so it runs in the same
     process as the session's N = 1 build, each with its own model."""

@@ -52,6 +52,7 @@ def _orders(errors, jerk):
     return [math.log2(e[i] / e[i + 1]) for i in range(len(e) - 1)]
 
 
+@pytest.mark.slow
 def test_held_acceleration_converges_at_first_order(errors):
     orders = _orders(errors, jerk=False)
     assert all(0.9 < p < 1.1 for p in orders), (orders, errors)

@@ -41,6 +41,7 @@ def _clean_env() -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow
 def test_c_host_runs_the_cable_car_fmu(fmus, c_host):
     fmu = fmus["CableCar"]
     binary = Path(fmu.unzipdir) / "binaries" / "linux64" / "CableCar.so"

@@ -181,6 +181,7 @@ def test_corrupt_serialized_state_is_an_error(fmus):
 
 # --- memory -----------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_free_and_reinstantiate_does_not_grow_memory(fmus):
     def cycle(i):
         inst = Instance(fmus["CableCar"], f"cycle{i}")

@@ -159,6 +159,7 @@ def test_psd_factor_reproduces_singular_cov_and_rejects_indefinite():
     assert_allclose(S @ S.T, np.diag([1.0, 0.0]), rtol=0.0, atol=1e-16)
 
 
+@pytest.mark.slow
 def test_compiled_kernels_match_numpy():
     rng = np.random.default_rng(7)
     n = 5

@@ -133,6 +133,7 @@ def test_stability_check_passes_on_the_papers_case():
     assert "el: PASS" in text and "det: PASS" in text and "minimum damping ratio" in text
 
 
+@pytest.mark.slow
 def test_stability_check_fails_for_negative_damping_and_names_the_interval():
     # negative rope damping (through the test seam, since the parameters forbid it)
     o = model.coefficient_offsets(1)
@@ -157,6 +158,7 @@ def test_stability_cli(tmp_path, capsys):
     assert "FAIL" in text and "damping below 0.01 for t in [0.00," in text
 
 
+@pytest.mark.slow
 def test_stability_sweep_returns_the_minimum_margin_per_point():
     from analysis.stability import stability_sweep
 

@@ -121,12 +121,14 @@ def test_routes_agree_at_rate_level_along_paper_run(paper_run):
         assert_allclose(Bb, Ba, rtol=1e-12, atol=1e-12 * np.max(np.abs(Ba)))
 
 
+@pytest.mark.slow
 def test_routes_agree_along_paper_trajectory(paper_run):
     rb = el.equivalent_linearization(P, route="cubature", rtol=1e-11, atol=1e-15)
     assert rb.success, rb.message
     assert el.relative_change(rb, paper_run) < 1e-9
 
 
+@pytest.mark.slow
 def test_compiled_matches_scipy_reference(paper_run):
     rs = el.equivalent_linearization(P, integrator="scipy", t_end=15.0, rtol=1e-11, atol=1e-15)
     assert rs.success, rs.message
@@ -194,6 +196,7 @@ class _FixedLength:
 
 
 @pytest.mark.parametrize("route", ["closed_form", "cubature"])
+@pytest.mark.slow
 def test_linear_limit_equals_exact_linear_solution(route):
     length, t_end, h = 60.0, 10.0, 0.05
     hook = el.linear_coefficient_hook(1)
@@ -236,6 +239,7 @@ def _oscillator(zeta, omega, eps=0.0):
     return drift, jac
 
 
+@pytest.mark.slow
 def test_caughey_stumpf_transient_covariance_from_rest():
     """Caughey & Stumpf (1961), J. Appl. Mech. 28, 563-566: for x'' + 2 zeta w x' + w^2 x = f,
     E[f(t) f(s)] = 2 pi S0 delta(t - s), x(0) = x'(0) = 0, and with a = zeta w,
@@ -269,6 +273,7 @@ def test_caughey_stumpf_transient_covariance_from_rest():
     assert_allclose(r.means, 0.0, rtol=0.0, atol=0.0)
 
 
+@pytest.mark.slow
 def test_duffing_stationary_variance_caughey():
     """Caughey (1963), JASA 35, 1706-1711: x'' + 2 zeta w x' + w^2 (x + eps x^3) = f with
     E[f(t) f(s)] = 2 pi S0 delta(t - s). Equivalent linearization replaces w^2 by
@@ -311,6 +316,7 @@ def _harmonic(t, y, args, out):
     out[1] = -w * w * y[0]
 
 
+@pytest.mark.slow
 def test_dopri5_exact_solution_dense_output_and_landing():
     w = 3.0
     t_out = np.linspace(0.0, 7.3, 250)

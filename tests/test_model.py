@@ -211,6 +211,7 @@ def test_derived_outputs():
                     rtol=1e-7, atol=0)
 
 
+@pytest.mark.slow
 def test_compiled_kernels_equal_numpy_kernels():
     numba = pytest.importorskip("numba")
     p = P.replace(n_modes=2)

@@ -271,6 +271,7 @@ def _duffing_stationary_variance(beta_w2, eps):
     return num / den
 
 
+@pytest.mark.slow
 def test_duffing_oscillator_matches_stationary_fokker_planck_variance():
     w0, zeta, eps = 2.0, 0.2, 1.0
     c = 2 * zeta * w0

@@ -78,6 +78,7 @@ def _ensemble(**kw):
 
 
 # --- identical results whatever the back-end ----------------------------------------------
+@pytest.mark.slow
 def test_dask_and_threads_are_bit_identical_to_the_engine(dask_backend, reference):
     _assert_identical(_ensemble(backend=dask_backend).statistics, reference)
     _assert_identical(_ensemble(backend=dask_backend, blocks_per_chunk=5).statistics,
@@ -93,6 +94,7 @@ def test_existing_scheduler_by_address(dask_backend, reference):
         _assert_identical(_ensemble(backend=remote).statistics, reference)
 
 
+@pytest.mark.slow
 def test_killed_worker_gives_identical_results(dask_backend, reference):
     before = dask_backend.worker_pids()
     victim = sorted(before.values())[0]
@@ -123,6 +125,7 @@ def _stop_after(k):
     return hook
 
 
+@pytest.mark.slow
 def test_interrupted_dask_run_resumes_computing_only_missing_chunks(dask_backend, reference,
                                                                      tmp_path):
     folder = tmp_path / "run"
@@ -140,6 +143,7 @@ def test_interrupted_dask_run_resumes_computing_only_missing_chunks(dask_backend
     _assert_identical(again.statistics, reference)
 
 
+@pytest.mark.slow
 def test_deleted_chunk_files_are_recomputed(tmp_path, reference):
     folder = tmp_path / "run"
     _ensemble(backend=parallel.InProcessBackend(2), results=folder)
@@ -153,6 +157,7 @@ def test_deleted_chunk_files_are_recomputed(tmp_path, reference):
 
 
 
+@pytest.mark.slow
 def test_killed_client_resumes_identically(tmp_path, cli_main, capsys):
     """SIGKILL the client process (the ``montecarlo`` command) mid-run, then resume."""
     folder, csv = tmp_path / "run", tmp_path / "mc.csv"
@@ -319,6 +324,7 @@ def test_default_chunking_on_dask_is_identical(dask_backend, reference):
     _assert_identical(out.statistics, reference)
 
 
+@pytest.mark.slow
 def test_local_cluster_workers_get_the_quiet_settings(dask_backend):
     import dask
 
@@ -356,6 +362,7 @@ def test_progress_log_lines():
 
 
 # --- the command --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_montecarlo_command_on_a_scheduler(dask_backend, reference, tmp_path, cli_main, capsys):
     csv, png = tmp_path / "mc.csv", tmp_path / "mc.png"
     code = cli_main(["montecarlo", "--samples", str(N), "--seed", "7", "--dt-output", "0.25",
@@ -405,6 +412,7 @@ def test_montecarlo_command_unreachable_scheduler(tmp_path, cli_main, capsys):
 
 # --- ensembles through co-simulation ----------------------------------------------------------
 @pytest.mark.fmu
+@pytest.mark.slow
 def test_cosim_ensemble_on_dask_is_identical_and_resumable(dask_backend, tmp_path):
     ensemble = pytest.importorskip("building_sway.cosim.ensemble")
     pytest.importorskip("pythonfmu")
@@ -446,6 +454,7 @@ def test_workers_with_other_code_are_refused(dask_backend, monkeypatch):
         parallel.DaskBackend.connect(dask_backend.client.scheduler.address, timeout=5.0)
 
 
+@pytest.mark.slow
 def test_a_scheduler_without_workers_is_refused_within_the_timeout():
     from distributed import LocalCluster
 

@@ -205,6 +205,7 @@ def _independent_maxima(params, n_paths, rng, dt=ST.dt, t_end=ST.t_end):
     return vmax
 
 
+@pytest.mark.slow
 def test_exceedance_probability_against_an_independent_count():
     res = sweep.run_sweep(P0, [sweep.parse_axis("V=3.5:3.5:1")], clearance=CLEARANCE,
                           method="both", n_samples=1000, seed=11)
@@ -245,6 +246,7 @@ def _same_columns(a, b):
         assert np.array_equal(a.columns[k], b.columns[k], equal_nan=True), k
 
 
+@pytest.mark.slow
 def test_sweep_on_dask_is_identical_to_in_process(dask_backend):
     local = _sweep()
     _same_columns(local, _sweep(backend=dask_backend, points_per_chunk=1))
@@ -277,6 +279,7 @@ def test_interrupted_sweep_resumes_identically(tmp_path):
 
 
 # --- commands ---------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_sweep_command_table_and_heat_maps(tmp_path, cli_main, capsys):
     out = tmp_path / "sw"
     code = cli_main(["sweep", "--param", "V=3:4:2", "--param", "f0=0.2:0.3:3", "--clearance",
@@ -311,6 +314,7 @@ def test_sweep_command_bad_input_is_one_line(args, message, tmp_path, cli_main, 
     assert code == 2 and err.count("\n") == 1 and message in err, err
 
 
+@pytest.mark.slow
 def test_report_command_on_the_paper_case(tmp_path, cli_main, capsys):
     out = tmp_path / "rep"
     code = cli_main(["report", "--clearance", "2", "--samples", "500", "--out", str(out),
