@@ -24,7 +24,8 @@ case "${1:-}" in
         ;;
     test)
         shift
-        exec "$VENV/bin/python" -m pytest -q "$@"
+        # on every core (pytest-xdist); give -n 0 after "test" for one process
+        exec "$VENV/bin/python" -m pytest -q -n auto "$@"
         ;;
     *)
         echo "usage: bash run.sh study|test [extra arguments]" >&2

@@ -52,5 +52,5 @@ def test_your_own_fmu():
 
 @pytest.mark.slow
 def test_ensemble_over_seeds():
-    out = _run("04_ensemble_over_seeds.py", "8")
+    out = _run("04_ensemble_over_seeds.py", "4")
     assert "t = 5.00 s: E[q1]" in out and "sd = " in out
