@@ -272,10 +272,19 @@ def bench_trivial_pairs(fmus: dict, n_steps: int, repeats: int, libcosim: bool) 
         for name, fmu in fmus.items():
             path = write_pair_system(Path(tmp) / f"{name}.ssp", fmu,
                                      LinearPair(1.0, 0.5, 2.0, -1.5), x0=(1.0, 0.0))
-            cfg = MasterConfig(step=1e-3, t_end=n_steps * 1e-3, progress=False)
-            with load_system(path) as system, Master(system, cfg) as master:
-                total, _ = _best_run(master, repeats)
-            entry = dict(master_per_macro_step_us=total / n_steps * 1e6)
+            # the two Real outputs (what the master recorded before it recorded every type);
+            # then every output (the probe's Integer step counters too, through the typed
+            # path)
+            cfg = MasterConfig(step=1e-3, t_end=n_steps * 1e-3, progress=False,
+                               record=("lag1.y", "lag2.y"))
+            every = MasterConfig(step=1e-3, t_end=n_steps * 1e-3, progress=False)
+            with load_system(path) as system:
+                with Master(system, cfg) as master:
+                    total, _ = _best_run(master, repeats)
+                with Master(system, every) as master:
+                    total_every, _ = _best_run(master, repeats)
+            entry = dict(master_per_macro_step_us=total / n_steps * 1e6,
+                         master_every_output_per_macro_step_us=total_every / n_steps * 1e6)
             if libcosim:
                 entry["libcosim_per_step_us"] = min(_libcosim_seconds(path, 1e-3, n_steps)
                                                     for _ in range(repeats)) / n_steps * 1e6

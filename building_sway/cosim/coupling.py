@@ -199,6 +199,8 @@ class Coupler:
                 self._out[name] = (fn, args, s)
         # values of the other outputs, by (component, variable), read after each step
         self.typed_outputs = {name: tuple(v) for name, v in others.items() if v}
+        self._typed_readers = {name: slaves[name].typed_reader(v)
+                               for name, v in self.typed_outputs.items()}
         self.typed_values: dict[tuple[str, str], object] = {}
         for name, names in self.typed_outputs.items():
             for var in names:
@@ -240,7 +242,7 @@ class Coupler:
                         return fail
             typed = self.typed_outputs.get(name)
             if typed:
-                values = self.slaves[name].get_values(typed, time=time)
+                values = self._typed_readers[name](time)
                 for var, value in zip(typed, values):
                     self.typed_values[(name, var)] = value
         return None

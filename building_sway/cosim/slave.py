@@ -47,6 +47,21 @@ _log = logging.getLogger(LOGGER_NAME)
 _MAX_MESSAGES = 50
 
 
+def _ctypes_of():
+    from ctypes import (c_bool, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64,
+                        c_uint8, c_uint16, c_uint32, c_uint64)
+
+    return {(2, "Real"): c_double, (2, "Integer"): c_int, (2, "Boolean"): c_int,
+            (3, "Float64"): c_double, (3, "Float32"): c_float, (3, "Int8"): c_int8,
+            (3, "UInt8"): c_uint8, (3, "Int16"): c_int16, (3, "UInt16"): c_uint16,
+            (3, "Int32"): c_int32, (3, "UInt32"): c_uint32, (3, "Int64"): c_int64,
+            (3, "UInt64"): c_uint64, (3, "Boolean"): c_bool}
+
+
+#: (FMI major version, accessor) -> ctypes type of the values read by the raw getters.
+_CTYPES = _ctypes_of()
+
+
 def status_name(status: int, version: int = 2) -> str:
     """``fmi2Discard``, ``fmi3Error``, ... for a status code."""
     return f"fmi{version}{STATUS_NAMES.get(int(status), str(status))}"
@@ -163,6 +178,57 @@ class Slave:
                           for v in values]
             out.append(tuple(values) if var.shape else values[0])
         return out
+
+    def typed_reader(self, names):
+        """``read(time) -> values``: the current values of the named variables (of any type;
+        a tuple for an array), in that order. Integers, booleans, enumerations and 32-bit
+        floats are read through the FMU's ctypes functions into buffers made once (one call
+        per type); strings and binaries through fmpy. Raises FMIStatusError on a failure."""
+        from ctypes import c_uint
+
+        groups: dict[str, list] = {}
+        for i, name in enumerate(names):
+            var = self.component.variables[name]
+            groups.setdefault(var.info.accessor, []).append((i, var))
+        calls = []
+        for accessor, items in groups.items():
+            ctype = _CTYPES.get((self.version, accessor))
+            if ctype is None:  # strings, binaries: fmpy builds the buffers
+                calls.append((None, accessor, items, None, None))
+                continue
+            n = sum(v.size for _, v in items)
+            vrs = (c_uint * len(items))(*[v.vr for _, v in items])
+            buf = (ctype * n)()
+            fn = getattr(self.fmu.dll, f"fmi{self.version}Get{accessor}")
+            args = (self.handle, vrs, len(items), buf) + ((n,) if self.version >= 3 else ())
+            calls.append((fn, accessor, items, args, buf))
+        out = [None] * len(names)
+
+        def read(time: float | None = None) -> list:
+            for fn, accessor, items, args, buf in calls:
+                if fn is None:
+                    values = self.get_values([v.name for _, v in items], time=time)
+                    for (i, _), value in zip(items, values):
+                        out[i] = value
+                    continue
+                st = fn(*args)
+                if st > 1:
+                    raise self.fail(f"fmi{self.version}Get{accessor}", st, time)
+                if st == 1:
+                    self.warned(f"fmi{self.version}Get{accessor}", time)
+                k = 0
+                for i, var in items:
+                    if var.shape:
+                        value = tuple(buf[k:k + var.size])
+                    else:
+                        value = buf[k]
+                    if var.info.kind == "bool":
+                        value = tuple(map(bool, value)) if var.shape else bool(value)
+                    out[i] = value
+                    k += var.size
+            return list(out)
+
+        return read
 
     def _call_accessor(self, var, prefix: str, vrs, values, time):
         from fmpy.fmi1 import FMICallException
