@@ -178,3 +178,21 @@ def test_error_control_on_a_single_fmu_says_what_it_cannot_see(tmp_path):
     assert res.success
     assert any("estimates the coupling error only" in w and "no connections" in w
                for w in res.warnings)
+
+
+def test_an_fmu_ending_the_simulation_ends_the_command_with_exit_0(tmp_path, capsys):
+    b = SystemBuilder("stairs")
+    b.add("stair", fmu(2, "Stair"))
+    b.add("ft", fmu(2, "Feedthrough"))
+    b.connect("stair.counter", "ft.Int32_input")
+    out = tmp_path / "stairs.csv"
+    code = main(["cosim", str(b.write(tmp_path / "stairs.ssp")), "--step", "0.2", "--t-end",
+                 "10", "--algorithm", "gauss-seidel", "--output", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "component 'stair' asked to end the simulation at t = 9 s" in printed
+    rows = out.read_text().splitlines()
+    assert rows[0] == "time,stair.counter,ft.Float64_continuous_output," \
+        "ft.Float64_discrete_output,ft.Int32_output,ft.Boolean_output,ft.String_output," \
+        "ft.Enumeration_output"
+    assert rows[-1].startswith("9,10,") and len(rows) == 1 + 46
