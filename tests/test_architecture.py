@@ -117,36 +117,14 @@ def test_package_root_imports_nothing(graph):
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """Strongly connected components of more than one module (Tarjan)."""
-    index, low, on, stack, cycles = {}, {}, set(), [], []
-    counter = [0]
+    """Strongly connected components of more than one module (Tarjan's algorithm of
+    :func:`building_sway.cosim.graph.strongly_connected_components`)."""
+    from building_sway.cosim.graph import strongly_connected_components
 
-    def visit(v):
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on.add(v)
-        for w in sorted(graph.get(v, ())):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            scc = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                scc.append(w)
-                if w == v:
-                    break
-            if len(scc) > 1:
-                cycles.append(sorted(scc))
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
-    return cycles
+    nodes = sorted(set(graph) | {t for targets in graph.values() for t in targets})
+    edges = [(src, dst) for src in sorted(graph) for dst in sorted(graph[src])]
+    return [sorted(scc) for scc in strongly_connected_components(nodes, edges)
+            if len(scc) > 1]
 
 
 def test_no_import_cycles(graph):
