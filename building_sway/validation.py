@@ -110,7 +110,12 @@ def choice(name: str, value, choices: Iterable, unit: str = "-"):
         ok = value in choices
     except TypeError:  # an unhashable or incomparable value
         ok = False
-    if not ok or isinstance(value, (bool, np.bool_)) and not any(c is value for c in choices):
+    if ok:  # a boolean matches a boolean only (1 is not True, nor True 1)
+        if isinstance(value, np.bool_):
+            value = bool(value)
+        flag = isinstance(value, bool)
+        ok = any(c == value and isinstance(c, bool) == flag for c in choices)
+    if not ok:
         raise range_error(name, value, unit, "one of " + ", ".join(map(repr, choices)))
     return value
 

@@ -448,6 +448,42 @@ def test_state_restores_fmu_and_integrator_exactly(tmp_path, version):
                 assert np.any(runs[0][:, 1] > 0)  # the bounce happened in between
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_only_a_changed_discrete_input_makes_an_input_event(tmp_path, version):
+    """Feedthrough's continuous and discrete Float64 inputs set in one call: a change of the
+    continuous one alone needs no event, of the discrete one exactly one, and the same
+    values again none; the outputs follow (Feedthrough: output = input)."""
+    from ctypes import c_double, c_uint
+
+    with load_system(me_system(tmp_path, version, "Feedthrough"),
+                     interface="ModelExchange") as s:
+        comp = s.components["m"]
+        names = ["Float64_continuous_input", "Float64_discrete_input"]
+        vrs = (c_uint * 2)(*[comp.variables[n].vr for n in names])
+        values = np.zeros(2)
+        buf = (c_double * 2).from_buffer(values)
+        with opened(comp, None) as slave:
+            fn, args = slave.float_writer(vrs, 2, buf)
+            slave.setup(0.0, 2.0)
+            slave.enter_initialization(0.0)
+            values[:] = 1.0, 0.0
+            assert fn(*args) == 0  # in initialization mode: no event
+            slave.exit_initialization(0.0)
+            events = []
+            enter = slave._enter_event
+            slave._enter_event = lambda: (events.append(slave._time), enter())[1]
+            step = slave.stepper(1)
+            for k, (cont, disc) in enumerate([(1.0, 0.0), (2.0, 0.0), (2.0, 5.0),
+                                               (2.0, 5.0), (3.0, 5.0), (3.0, 6.0)]):
+                values[:] = cont, disc
+                assert fn(*args) == 0, (slave.SET_FLOAT, slave.messages)
+                assert step(0.1 * k, 0.1) == 0
+                out = slave.get_values(["Float64_continuous_output",
+                                        "Float64_discrete_output"])
+                assert tuple(out) == (cont, disc), k
+    assert events == pytest.approx([0.2, 0.5])  # the two changes of the discrete input
+
+
 # --- 4: bad input ----------------------------------------------------------------------------
 
 def test_bad_integrator_settings():

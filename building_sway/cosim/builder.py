@@ -21,10 +21,10 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import SystemFileError
+from ..errors import ParameterError, SystemFileError
 from .ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec, EnumerationType,
                   LinearTransformation, ParameterValue, SystemDescription, write_ssp)
-from .variables import check_value, read_variables
+from .variables import STRUCTURAL_NOTE, check_value, read_variables
 
 __all__ = ["SystemBuilder", "connectors_of", "enumerations_of", "parameter_values",
            "SSP_TYPES"]
@@ -70,9 +70,17 @@ def parameter_values(md, values: Mapping[str, Any], what: str) -> tuple[Paramete
     out = []
     for name, value in values.items():
         v = variables.get(name)
-        if v is None or v.causality not in ("parameter", "input", "structuralParameter"):
+        if v is not None and v.causality == "structuralParameter":
+            raise SystemFileError(f"{what}.{name}: {STRUCTURAL_NOTE}")
+        if v is None or v.causality not in ("parameter", "input"):
             raise SystemFileError(f"{what}: the FMU has no parameter or input {name!r}")
         value = check_value(v, value, f"{what}.{name}")
+        if v.info.kind == "int":  # SSP 1.0 ssv:Integer holds a 32-bit integer
+            for x in (value if isinstance(value, tuple) else (value,)):
+                if not -2**31 <= x < 2**31:
+                    raise ParameterError(
+                        f"{what}.{name} = {x!r} is invalid (an SSP ssv:Integer parameter "
+                        f"value is 32 bits); valid range: [{-2**31}, {2**31 - 1}]")
         if v.info.kind == "enum":
             value = v.item_name(value) or value
         out.append(ParameterValue(name, SSP_TYPES[v.info.kind], value,

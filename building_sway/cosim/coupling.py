@@ -38,7 +38,9 @@ from ctypes import c_double, c_uint
 
 import numpy as np
 
+from ..errors import RunStopped
 from .slave import TERMINATED, Slave
+from .variables import element_names
 
 __all__ = ["Coupler"]
 
@@ -83,7 +85,8 @@ class _FloatInputs:
         self.factor = np.array(factor)
         self.offset = np.array(offset)
         self.transformed = bool(np.any(self.factor != 1.0) or np.any(self.offset != 0.0))
-        self.chains = _chains(couplings)
+        first = np.cumsum([0] + [c.dest_var.size for c in couplings])  # element offsets
+        self.chains = [[int(first[p]) for p in chain] for chain in _chains(couplings)]
         self.shift = False  # set by the coupler: Taylor chains re-expanded (Gauss-Seidel)
         contiguous = bool(np.all(np.diff(self.src) == 1))
         self.direct = contiguous and not self.transformed
@@ -182,8 +185,7 @@ class Coupler:
         for name in self.order:
             for var in floats[name]:
                 self.y_index[(name, var)] = len(self.y_names)
-                v = comps[name].variables[var]
-                self.y_names += [f"{name}.{var}"] * v.size
+                self.y_names += element_names(f"{name}.{var}", comps[name].variables[var])
         self.Y = np.zeros(max(len(self.y_names), 1))
         self._out: dict[str, tuple] = {}
         for name in self.order:
@@ -260,13 +262,22 @@ class Coupler:
                     return fail
         for link in self._links[name]:
             value = self.typed_values[link.key]
+            if value is None:  # an output without a start value, not yet read
+                continue
             if link.convert is not None:
-                value = link.convert(value)
+                try:
+                    value = link.convert(value)
+                except ValueError as exc:
+                    raise RunStopped(f"stopped at t = {time:.9g} s: {exc}", time) from None
             link.dest.set_value(link.name, value, time=time)
         return None
 
     def propagate_initial(self, time: float, passes: int):
-        """Initialization mode: ``passes`` rounds of (set inputs, read outputs) in order."""
+        """Initialization mode: read every output, then ``passes`` rounds of (set inputs,
+        read outputs) in order."""
+        fail = self.read_outputs(time)
+        if fail:
+            return fail
         for _ in range(passes):
             for name in self.order:
                 fail = self.set_inputs(name, time) or self.read_outputs(time, (name,))
@@ -373,12 +384,14 @@ class Coupler:
             self.slaves[name].set_state(state, time)
         self.Y[:] = y
         self.typed_values.update(typed)
+        self.terminated = None  # a termination in the steps undone is undone too
 
     def discard(self, saved) -> None:
         """Free saved states."""
         states = saved[0]
         for name, state in zip(self.order, states):
-            self.slaves[name].free_state(state)
+            if self.slaves[name].state != "fatal":  # a fatal FMU takes no more calls
+                self.slaves[name].free_state(state)
         states.clear()
 
     def value(self, component: str, variable: str):

@@ -226,6 +226,19 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
     agree = math.inf  # max |y_h - y_2h| / max |y_h| at the last complete period
     grid = GridWatch(coupler)
     bar = progress_bar(cfg.progress, total // period)
+    # the non-float outputs recorded beside R_h are the h chain's (at n + 2m and n + 4m)
+    typed = coupler.typed_values if coupler.typed_outputs else None
+    typed_h = [{}, {}]
+
+    def record(t: float, values: np.ndarray, k: int) -> None:
+        if typed is None:
+            recorder.record(t, values)
+            return
+        held = dict(typed)  # those of the chain the FMUs hold, which steps on
+        typed.update(typed_h[k])
+        recorder.record(t, values)
+        typed.update(held)
+
     try:
         for n in range(0, total, period):
             # the chain the FMUs hold goes first and the last one stays loaded: two saves
@@ -241,7 +254,13 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                     a = n + j * size
                     fail = step(t0 + a * tick, size * tick)
                     stats["n_fmu_steps"] += n_comp
-                    check_terminated(coupler)
+                    if coupler.terminated is not None:  # results up to the last period
+                        stats["n_steps"] = n // m
+                        stats["history"] = np.column_stack(
+                            [t0 + np.arange(0, n, m) * tick, np.full(n // m, m * tick)])
+                        stats["attempts"].append({"step_s": m * tick,
+                                                  "why": "an FMU ended the simulation"})
+                        check_terminated(coupler)
                     if fail:
                         if fail[2] != 2:  # error, fatal, pending: no retry
                             raise _fail(fail, t0 + a * tick)
@@ -258,7 +277,11 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                         grid.stepped(y)
                     if level < 2 and j == (1 >> level):  # at n + 2m
                         mids[level] = y
+                        if level == 0 and typed is not None:
+                            typed_h[0] = dict(typed)
                 ends[level] = y
+                if level == 0 and typed is not None:
+                    typed_h[1] = dict(typed)
                 if states[level] is not None:
                     coupler.discard(states[level])
                     states[level] = None
@@ -287,10 +310,10 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
             if (n + 2 * m) % every == 0:
                 r_mid = mids[0] + (mids[0] - mids[1]) / r1
                 _check_limit(coupler, r_mid, t0 + (n + 2 * m) * tick, cfg.output_limit, agree)
-                recorder.record(t0 + (n + 2 * m) * tick, r_mid)
+                record(t0 + (n + 2 * m) * tick, r_mid, 0)
             if (n + period) % every == 0 or n + period == total:
                 _check_limit(coupler, r_h, t0 + (n + period) * tick, cfg.output_limit, agree)
-                recorder.record(t0 + (n + period) * tick, r_h)
+                record(t0 + (n + period) * tick, r_h, 1)
                 estimates.record(t0 + (n + period) * tick, est_max)
                 est_max[:] = 0.0
             if bar is not None:

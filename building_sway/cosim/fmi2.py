@@ -187,6 +187,7 @@ class FMI2Slave(Slave):
 
     def set_state(self, state, time: float | None = None) -> None:
         self.call("fmi2SetFMUstate", self.handle, state, time=time)
+        self.end_time = None  # a termination in the steps undone is undone too
 
     def free_state(self, state) -> None:
         if state:
@@ -201,7 +202,7 @@ class FMI2Slave(Slave):
 
     def terminate(self, time: float | None = None) -> None:
         """``fmi2Terminate`` (only in a state that allows it)."""
-        if self.state in ("stepping", "initialization"):
+        if self.state == "stepping":  # not allowed in initialization mode
             self.call("fmi2Terminate", self.handle, time=time)
             self.state = "terminated"
 

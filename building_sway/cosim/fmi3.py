@@ -108,6 +108,7 @@ class FMI3Slave(Slave):
 
     def set_state(self, state, time: float | None = None) -> None:
         self.call("fmi3SetFMUState", self.handle, state, time=time)
+        self.end_time = None  # a termination in the steps undone is undone too
 
     def free_state(self, state) -> None:
         if state:
@@ -120,7 +121,7 @@ class FMI3Slave(Slave):
         self.end_time = None
 
     def terminate(self, time: float | None = None) -> None:
-        if self.state in ("stepping", "initialization"):
+        if self.state == "stepping":  # not allowed in initialization mode
             self.call("fmi3Terminate", self.handle, time=time)
             self.state = "terminated"
 

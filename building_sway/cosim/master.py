@@ -85,7 +85,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import (FMIStatusError, ParameterError, RunStopped, SimulationTerminated,
+from ..errors import (FMUError, ParameterError, RunStopped, SimulationTerminated,
                       SystemFileError)
 from ..results import TrajectoryResult
 from ..validation import choice, integer, non_negative, positive, range_error, real
@@ -511,23 +511,30 @@ class Master:
             message = (f"{stats['n_steps']} steps to t = {t_reached:.9g} s ({cfg.algorithm}"
                        + _control_note(cfg, stats) + ")")
         except SimulationTerminated as end:
-            component, t_reached = end.args
-            if recorder is not None and not recorder.last_time >= t_reached:
-                recorder.record(t_reached, coupler.Y)
+            component, t_end = end.args
+            if cfg.global_error_control:  # the extrapolated results end at a whole period
+                t_reached = recorder.last_time
+                where = (f"stopped; the extrapolated results reach t = {t_reached:.9g} s, "
+                         f"after {stats['n_steps']} steps")
+            else:
+                t_reached = t_end
+                if recorder is not None and not recorder.last_time >= t_reached:
+                    recorder.record(t_reached, coupler.Y)
+                where = f"stopped there after {stats['n_steps']} steps"
             message = (f"component {component!r} asked to end the simulation at t = "
-                       f"{t_reached:.9g} s: stopped there after {stats['n_steps']} steps "
-                       f"({cfg.algorithm}{_control_note(cfg, stats)})")
+                       f"{t_end:.9g} s: {where} ({cfg.algorithm}{_control_note(cfg, stats)})")
         except RunStopped as stop:
             success, message = False, str(stop.args[0])
             t_reached = stop.args[1]
-        except FMIStatusError as exc:
+        except FMUError as exc:  # a failed FMI call, or an FMU adapter's own failure
             success, message = False, str(exc)
-            t_reached = exc.time if exc.time is not None else t_reached
+            time = getattr(exc, "time", None)
+            t_reached = time if time is not None else t_reached
         elapsed = _time.perf_counter() - start
         for s in self.slaves.values():
             try:
                 s.terminate(t_reached)
-            except FMIStatusError as exc:
+            except FMUError as exc:
                 notes.append(str(exc))
         # the same warning at the same time again (a retried or step-doubled step): once
         warnings = tuple(dict.fromkeys(coupler.warnings if coupler is not None else ())) \

@@ -62,7 +62,7 @@ the integrator (CVode's history is not part of the state).
 
 from __future__ import annotations
 
-from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_void_p
+from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass
 
 import numpy as np
@@ -550,24 +550,44 @@ class ModelExchangeSlave(Slave):
         """Sets the inputs ``vrs`` from ``buf`` (see the module docstring for events)."""
         fn = self._set_float
         args = (self.handle, vrs, len(vrs), buf) + ((n_values,) if self.version == 3 else ())
-        continuous = all(getattr(self._inputs.get(vr), "variability", "") == "continuous"
-                         for vr in vrs)
+        # per element: does a change of it need an event (a discrete input)? The FMU
+        # refuses a discrete input outside event mode even at an unchanged value, so a
+        # change of continuous inputs alone sets those only
+        var = [self._inputs.get(vr) for vr in vrs]
+        sizes = [v.size if v is not None else 1 for v in var]
+        cont_var = [v is not None and v.variability == "continuous" for v in var]
+        continuous = np.repeat(cont_var, sizes) if sum(sizes) == n_values else \
+            np.full(n_values, all(cont_var))
         values = np.ctypeslib.as_array(buf)
         last = self._caches.setdefault(tuple(vrs), np.full(n_values, np.nan))
+        set_continuous = None
+        if any(cont_var) and not all(cont_var) and sum(sizes) == n_values:
+            sub_vrs = (c_uint * sum(cont_var))(*[vr for vr, c in zip(vrs, cont_var) if c])
+            sub = np.zeros(int(np.count_nonzero(continuous)))
+            sub_buf = (c_double * sub.size).from_buffer(sub)
+            sub_args = (self.handle, sub_vrs, len(sub_vrs), sub_buf) + (
+                (sub.size,) if self.version == 3 else ())
+
+            def set_continuous() -> int:
+                np.compress(continuous, values, out=sub)
+                return fn(*sub_args)
 
         def write() -> int:
             if self.state != "stepping" or self._end is not None:
                 st = fn(*args)
                 last[:] = values
                 return st
-            if np.array_equal(values, last):
+            changed = values != last
+            if not np.any(changed):
                 return 0
-            if not continuous:
-                return self._event_with(lambda: fn(*args), self._time)
-            st = fn(*args)
+            if np.any(changed & ~continuous):
+                st = self._event_with(lambda: fn(*args), self._time)
+            else:
+                st = fn(*args) if set_continuous is None else set_continuous()
+                if st <= 1:
+                    self._inputs_changed = True
             if st <= 1:
                 last[:] = values
-                self._inputs_changed = True
             return st
 
         return write, ()
@@ -644,7 +664,7 @@ class ModelExchangeSlave(Slave):
 
     def terminate(self, time: float | None = None) -> None:
         """``fmi2Terminate`` / ``fmi3Terminate`` (only in a state that allows it)."""
-        if self.state in ("stepping", "initialization"):
+        if self.state == "stepping":  # not allowed in initialization mode
             self.call(self._p + "Terminate", self.handle, time=time)
             self.state = "terminated"
 

@@ -52,9 +52,9 @@ def check_divergence(coupler: Coupler, t: float, limit: float, values=None,
     bad = ~(np.abs(y) <= limit)
     if np.any(bad):
         i = int(np.argmax(bad))
-        comp, var = next(k for k, j in coupler.y_index.items() if j == i)
-        raise RunStopped(f"diverged at t = {t:.9g} s: {what}{comp}.{var} = {float(y[i])!r} exceeds "
-                   f"output_limit = {limit:g} (or is not finite)", t)
+        raise RunStopped(f"diverged at t = {t:.9g} s: {what}{coupler.y_names[i]} = "
+                         f"{float(y[i])!r} exceeds output_limit = {limit:g} (or is not finite)",
+                         t)
 
 
 def check_terminated(coupler: Coupler) -> None:
@@ -196,9 +196,8 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
             saved = coupler.save(t)
             try:
                 err = math.inf
-                fail = step(t, t1 - t)
+                fail = step(t, t1 - t)  # the trial step: undone, a termination in it too
                 stats["n_fmu_steps"] += n_comp
-                check_terminated(coupler)
                 if fail is None:
                     y_big = y.copy()
                     coupler.restore(saved, t)

@@ -48,7 +48,8 @@ from ..errors import ParameterError, SystemFileError
 from .graph import feedthrough_loops, gauss_seidel_order
 from .ssp import ConnectionSpec, SystemDescription, read_ssd
 from .transforms import connection_map
-from .variables import Variable, check_value, element_names, parse_value, read_variables
+from .variables import (STRUCTURAL_NOTE, Variable, check_value, element_names, parse_value,
+                        read_variables)
 
 __all__ = ["ComponentModel", "Coupling", "System", "load_system", "INTERFACES"]
 
@@ -242,7 +243,9 @@ class System:
             raise ParameterError(str(exc)) from None
         v = self.components[comp].variables.get(var)
         connected = {(c.dest, c.dest_var.name) for c in self.couplings}
-        if v is None or v.causality not in ("parameter", "input", "structuralParameter") \
+        if v is not None and v.causality == "structuralParameter":
+            raise ParameterError(f"parameter {qualified!r}: {STRUCTURAL_NOTE}")
+        if v is None or v.causality not in ("parameter", "input") \
                 or (comp, var) in connected or v.variability == "constant":
             raise ParameterError(f"parameter {qualified!r}: component {comp!r} has no "
                                  f"parameter or unconnected input {var!r}")
@@ -361,7 +364,9 @@ def _check_parameters(comp: ComponentModel, units) -> dict:
     for p in comp.parameters.values():
         what = f"parameter value {comp.name}.{p.name}"
         var = comp.variable(p.name, what)
-        if var.causality not in ("parameter", "input", "structuralParameter"):
+        if var.causality == "structuralParameter":
+            raise SystemFileError(f"{what}: {STRUCTURAL_NOTE}")
+        if var.causality not in ("parameter", "input"):
             raise SystemFileError(f"{what}: the FMU variable has causality {var.causality!r}; "
                                   "only parameters and inputs can be given values")
         if var.variability == "constant":

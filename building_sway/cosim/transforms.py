@@ -15,8 +15,9 @@ explicit SSP conversion (SSP 1.0, ``ssd:Connection``):
   linear transformation (SSP 1.0: the transformation maps the source value, in the source
   unit, to the destination's value, then units are converted).
 
-Integers and enumerations are range-checked on the way (a mapped Int64 that does not fit
-an Int8 input is an error at run time, naming the connection).
+Mapped values are checked against the destination on the way (a mapped Int64 that does
+not fit an Int8 input, or a value that is no item of the destination's enumeration, stops
+the run with a message naming the connection).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SystemFileError
+from .variables import check_value
 
 __all__ = ["connection_map"]
 
@@ -94,8 +96,11 @@ def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=Non
             raise SystemFileError(f"{label}: enumeration values {missing} of {c.start} are "
                                   f"not mapped by the ssc:{kind} and {c.end} has no such items")
 
-    def convert(x, table=table):
-        return table.get(x, x)
+    what = f"{label}: the value mapped to {c.end}"
+
+    def convert(x, table=table):  # checked against the destination type (its range, items)
+        mapped = tuple(table.get(v, v) for v in x) if isinstance(x, tuple) else table.get(x, x)
+        return check_value(dst, mapped, what)
 
     return 1.0, 0.0, convert, f"ssc:{kind}"
 

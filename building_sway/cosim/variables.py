@@ -226,6 +226,12 @@ def read_variables(md) -> dict[str, Variable]:
     return out
 
 
+#: Why a structural parameter cannot be given a value (the master keeps its start value).
+STRUCTURAL_NOTE = ("the FMU variable is an FMI 3.0 structural parameter, which can be set "
+                   "only in configuration mode; the master does not use configuration mode, "
+                   "so it keeps its start value")
+
+
 def _range_of(info: TypeInfo) -> tuple[int, int]:
     if info.signed:
         return -(1 << (info.bits - 1)), (1 << (info.bits - 1)) - 1
