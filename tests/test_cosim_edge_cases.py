@@ -158,6 +158,17 @@ def test_taylor_chains_behind_an_array_input_are_re_expanded_in_place():
     slave = SimpleNamespace(float_writer=lambda vrs, n, buf: (None, ()))
     spec = _FloatInputs(slave, couplings, y_index, Y, U, 0)
     assert spec.chains == [[3, 4]]
-    spec.use_shift(Y)
+    spec.use_shift()
     spec.gather(Y, h=0.2)
     np.testing.assert_array_equal(U, [10.0, 20.0, 30.0, 2.0 - 0.2 * 0.5, 0.5])
+
+
+def test_a_non_finite_float_parameter_is_refused(tmp_path):
+    b = SystemBuilder("nan")
+    b.add("a", fmu(3, "Feedthrough"))
+    with load_system(b.write(tmp_path / "nan.ssp")) as system:
+        for bad in (float("nan"), float("inf")):
+            with pytest.raises(ParameterError, match=r"a.Float64_tunable_parameter = .* is "
+                               r"invalid \(not finite\); valid range: a finite Float64"):
+                run_cosim(system, MasterConfig(step=0.1, t_end=0.2),
+                          parameters={"a.Float64_tunable_parameter": bad})

@@ -100,7 +100,7 @@ class _FloatInputs:
         self.vrs = (c_uint * len(couplings))(*[c.dest_var.vr for c in couplings])
         self.call = slave.float_writer(self.vrs, self.n, buf)
 
-    def use_shift(self, Y: np.ndarray) -> None:
+    def use_shift(self) -> None:
         """Re-expand the Taylor chains (the sources step before this component)."""
         if not self.chains:
             return
@@ -139,7 +139,6 @@ class _TypedLink:
         self.dest = dest
         self.name = coupling.dest_var.name
         self.convert = coupling.convert
-        self.coupling = coupling
 
 
 class Coupler:
@@ -344,7 +343,7 @@ class Coupler:
             sources = {c.source for c in self.system.couplings
                        if c.dest == name and c.float64}
             if spec.chains and all(rank[s] < rank[name] for s in sources):
-                spec.use_shift(self.Y)
+                spec.use_shift()
         plan = [(name, self.slaves[name], self.slaves[name].stepper(self.no_set_prior))
                 for name in self.order]
         set_inputs, read_outputs, stepped = self.set_inputs, self.read_outputs, self._stepped
@@ -393,13 +392,3 @@ class Coupler:
             if self.slaves[name].state != "fatal":  # a fatal FMU takes no more calls
                 self.slaves[name].free_state(state)
         states.clear()
-
-    def value(self, component: str, variable: str):
-        """Current value of a read output (a float, or the typed value)."""
-        key = (component, variable)
-        if key in self.y_index:
-            v = self.system.components[component].variables[variable]
-            i = self.y_index[key]
-            return float(self.Y[i]) if not v.shape else tuple(self.Y[i:i + v.size])
-        return self.typed_values[key]
-

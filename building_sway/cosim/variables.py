@@ -263,6 +263,8 @@ def check_value(var: Variable, value, what: str) -> Any:
         if isinstance(value, (bool, np.bool_)) or not isinstance(
                 value, (int, float, np.integer, np.floating)):
             raise bad(f"a {var.type} number", "not a number")
+        if not math.isfinite(float(value)):
+            raise bad(f"a finite {var.type} number", "not finite")
         return float(value)
     if info.kind == "int":
         lo, hi = _range_of(info)
