@@ -158,7 +158,10 @@ class DaskBackend(Backend):
         import dask
         from distributed import Client, LocalCluster
 
-        cluster_kwargs.setdefault("dashboard_address", None)
+        # no dashboard; the scheduler's HTTP server (health, metrics) on a free port, so
+        # that clusters started side by side do not compete for port 8787
+        cluster_kwargs.setdefault("dashboard_address", ":0")
+        cluster_kwargs.setdefault("scheduler_kwargs", {"dashboard": False})
         cluster_kwargs.setdefault("silence_logs", 40)  # errors only
         with dask.config.set(LOCAL_CLUSTER_CONFIG):  # the scheduler's and client's settings
             # The Nannies get the whole configuration for their workers, also for those they
