@@ -20,8 +20,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 _FIRST_CALL_SNIPPET = """
-import os, time
-os.environ["OPENBLAS_NUM_THREADS"] = "1"
+import time
 t0 = time.perf_counter()
 import {module} as m
 t1 = time.perf_counter()

@@ -21,20 +21,14 @@ Usage: ``python bench/closure_vs_mc.py [--samples 64000] [--seed 2024]``.
 
 from __future__ import annotations
 
-import os
+import _common  # noqa: F401 - first: one BLAS thread, the checkout on sys.path
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"
+import argparse
+import dataclasses
+import json
+import sys
+import time
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-_ROOT = Path(__file__).resolve().parents[1]
-if str(_ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(_ROOT))
 
 T_FROM, T_TO = 20.0, 60.0
 STATES = ("q1", "uM")

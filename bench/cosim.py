@@ -29,22 +29,18 @@ Usage: ``python bench/cosim.py [--repeats 3] [--t-end 60] [--no-libcosim]``
 
 from __future__ import annotations
 
+import _common  # noqa: F401 - first: one BLAS thread, the checkout on sys.path
+
+import argparse
+import json
 import os
+import platform
+import sys
+import tempfile
+import time
+from ctypes import c_double, c_uint
+from pathlib import Path
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy: idle BLAS threads must not steal a core
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from ctypes import c_double, c_uint  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 H = 0.01
 TARGET_US = 15.0

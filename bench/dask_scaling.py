@@ -38,22 +38,15 @@ Usage: ``OPENBLAS_NUM_THREADS=1 python bench/dask_scaling.py [--samples 20000] [
 
 from __future__ import annotations
 
+import _common  # noqa: F401 - first: one BLAS thread, the checkout on sys.path
+
+import argparse
+import json
 import os
-
-os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy: idle BLAS threads must not steal a core
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-for p in (str(ROOT), str(ROOT / "bench")):
-    if p not in sys.path:
-        sys.path.insert(0, p)
+import statistics
+import tempfile
+import time
+from pathlib import Path
 
 
 def timed_run_chunk(params, blocks, **kwargs):

@@ -40,20 +40,13 @@ Usage: ``python bench/error_control.py``
 
 from __future__ import annotations
 
-import os
+import _common  # noqa: F401 - first: one BLAS thread, the checkout on sys.path
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"
+import json
+import tempfile
+from pathlib import Path
 
-import json  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 T_END, GRID = 60.0, 0.08  # s; output grid (every step size used divides it)
 WINDOW, FINE, COARSE = 4.0, 0.01, 0.04  # s (WINDOW: a multiple of GRID)

@@ -15,22 +15,17 @@ Usage: ``python bench/montecarlo_bench.py [--samples 1000] [--repeats 7] [--no-a
 
 from __future__ import annotations
 
+from _common import ROOT  # first: one BLAS thread, the checkout on sys.path
+
+import argparse
+import json
 import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy: idle BLAS threads must not steal a core
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 _COLD = """
 import os, time, json

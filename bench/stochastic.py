@@ -20,42 +20,32 @@ Usage: ``python bench/stochastic.py [--repeats 15]``.
 
 from __future__ import annotations
 
-import os
+from _common import fresh_process_first_call  # first: one BLAS thread, the checkout on sys.path
 
-os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy: idle BLAS threads must not steal a core
+import argparse
+import json
+import statistics
+import time
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "bench"))
-
-from montecarlo_bench import two_core_scaling  # noqa: E402
+from montecarlo_bench import two_core_scaling
 
 _FRESH = """
-import os, time, json
-os.environ["OPENBLAS_NUM_THREADS"] = "1"
-from building_sway import linearization as el, montecarlo as mc
+import time
+from building_sway.moments import linearization as el
+from building_sway.montecarlo import engine as mc
 from building_sway.params import Parameters
 p = Parameters()
 t0 = time.perf_counter(); el.equivalent_linearization(p); t1 = time.perf_counter()
 mc.run_montecarlo(p, n_samples=1000, seed=1, progress=False); t2 = time.perf_counter()
-print(json.dumps(dict(el=t1 - t0, mc=t2 - t1)))
+print(t1 - t0, t2 - t1)
 """
 
 
 def fresh_process() -> dict:
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", _FRESH], env=env, capture_output=True,
-                         text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    """First EL and MC calls [s] in a new process (numba's disk cache loaded)."""
+    el_s, mc_s = fresh_process_first_call(_FRESH)
+    return dict(el=el_s, mc=mc_s)
 
 
 def main(argv=None) -> dict:

@@ -10,22 +10,28 @@ __version__ = "0.1.0"
 
 __all__ = [
     "__version__",
-    # layer 1: inputs and outputs
+    # the layers of ARCHITECTURE.md, lowest first
+    # 1 core
     "errors",
+    "validation",
+    "jit",
     "params",
     "profile",
     "results",
-    # layer 2: the equations
+    # 2 equations
     "model",
     "sway",
-    # layer 3: solvers
+    # 3 solvers
     "deterministic",
     "frequencies",
-    "gaussian",
-    "ode",
-    "linearization",
+    "moments",
     "montecarlo",
-    "stats",
-    # layer 4: FMUs
+    # 4 FMI
     "fmu",
+    "cosim",
+    # 5 scale-out and test support
+    "ensemble",
+    "testing",
+    # 7 interface
+    "cli",
 ]

@@ -132,6 +132,31 @@ def test_no_import_cycles(graph):
     assert not cycles, "import cycles:\n  " + "\n  ".join(" <-> ".join(c) for c in cycles)
 
 
+def test_the_package_lists_every_unit_of_the_layers():
+    """``building_sway.__all__``: the version and every unit of the layers block that is
+    part of the package (not analysis/ or fmu_src/)."""
+    import building_sway
+
+    units = set(_layers()) - {"analysis", "fmu_src"}
+    assert set(building_sway.__all__) == units | {"__version__"}
+
+
+def test_every_public_name_exists():
+    """Every name in the ``__all__`` of every module of the library resolves (a name left
+    behind by a move makes ``from ... import *`` fail)."""
+    import importlib
+    import importlib.util
+
+    bad = []
+    for name in sorted(_modules()):
+        if not name.startswith("building_sway") or name.endswith("__main__"):
+            continue
+        mod = importlib.import_module(name)
+        bad += [f"{name}.{n}" for n in getattr(mod, "__all__", ())
+                if not hasattr(mod, n) and importlib.util.find_spec(f"{name}.{n}") is None]
+    assert not bad, f"in __all__ but not defined: {bad}"
+
+
 def test_nothing_imports_fmu_src(graph):
     bad = sorted(f"{src} imports {dst}" for src, targets in graph.items()
                  if _unit(src) != "fmu_src" for dst in targets if _unit(dst) == "fmu_src")
