@@ -186,8 +186,8 @@ def _call_floor(system, n: int) -> float:
         c_out = (c_uint * 4)(*[cvar[v.split(".")[1]].vr for v in RECORD])
         u, y = (c_double * 4)(), (c_double * 4)()
         b, c = slaves["building"], slaves["car"]
-        bd, bg, bh = b.do_step_fn, b.get_real_fn, b.handle
-        cs, cd, cg, ch = c.set_real_fn, c.do_step_fn, c.get_real_fn, c.handle
+        bd, bg, bh = b._do_step, b._get_float, b.handle
+        cs, cd, cg, ch = c._set_float, c._do_step, c._get_float, c.handle
         t0 = time.perf_counter()
         for k in range(n):
             t = k * H
@@ -237,7 +237,7 @@ def bench_calls(fmus: dict, n: int = 100_000) -> dict:
                 var = system.components["lag1"].variables
                 vr_u, vr_y = (c_uint * 1)(var["u"].vr), (c_uint * 1)(var["y"].vr)
                 buf = (c_double * 1)()
-                ds, gr, sr, hd = s.do_step_fn, s.get_real_fn, s.set_real_fn, s.handle
+                ds, gr, sr, hd = s._do_step, s._get_float, s._set_float, s.handle
                 best = [float("inf")] * 3
                 for rep in range(3):
                     t0 = time.perf_counter()

@@ -20,7 +20,6 @@ import logging
 import weakref
 from ctypes import byref
 
-from ..errors import FMUError
 from .slave import LOGGER_NAME, TERMINATED, Slave, status_name
 
 __all__ = ["FMI2Slave", "claim_logger", "callbacks_for"]
@@ -96,35 +95,22 @@ class FMI2Slave(Slave):
         FMI debug logging (passed to ``fmi2Instantiate``).
     """
 
-    version = 2
-    GET_FLOAT, SET_FLOAT, DO_STEP = "fmi2GetReal", "fmi2SetReal", "fmi2DoStep"
-
     def __init__(self, component, *, instance_name: str | None = None,
                  logging_on: bool = False):
         from fmpy.fmi2 import FMU2Slave
 
         super().__init__(component)
         self._key, self._callbacks = callbacks_for(self)
-        try:
-            self.fmu = FMU2Slave(guid=component.guid, unzipDirectory=component.unzipdir,
-                                 modelIdentifier=component.model_identifier,
-                                 instanceName=instance_name or component.name)
-        except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
-            release(self._key)
-            raise FMUError(f"component {self.name!r}: cannot load the FMU's shared library: "
-                           f"{exc}") from None
-        try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
-        except Exception as exc:  # noqa: BLE001
-            self.fmu.freeLibrary()
-            release(self._key)
-            raise FMUError(f"component {self.name!r}: fmi2Instantiate failed ({exc}); FMU log: "
-                           + " | ".join(m for _, m in self.messages)) from None
-        self.handle = self.fmu.component
+        self.fmu = self._load(FMU2Slave, instance_name or component.name)
+        self._instantiate_fmu("fmi2Instantiate", callbacks=self._callbacks,
+                              loggingOn=logging_on)
         dll = self.fmu.dll  # ctypes caches its functions: these carry fmpy's argtypes
-        self.do_step_fn = dll.fmi2DoStep
-        self.get_real_fn = dll.fmi2GetReal
-        self.set_real_fn = dll.fmi2SetReal
+        self._do_step = dll.fmi2DoStep
+        self._get_float = dll.fmi2GetReal
+        self._set_float = dll.fmi2SetReal
+
+    def _release(self) -> None:
+        release(self._key)
 
     # --- life cycle ----------------------------------------------------------------------------
     def setup(self, start: float, stop: float | None) -> None:
@@ -137,19 +123,9 @@ class FMI2Slave(Slave):
         self.call("fmi2EnterInitializationMode", self.handle, time=time)
         self.state = "initialization"
 
-    def exit_initialization(self, time: float) -> None:
-        self.call("fmi2ExitInitializationMode", self.handle, time=time)
-        self.state = "stepping"
-
-    # --- the fast path ---------------------------------------------------------------------------
-    def float_reader(self, vrs, n_values: int, buf):
-        return self.get_real_fn, (self.handle, vrs, len(vrs), buf)
-
-    def float_writer(self, vrs, n_values: int, buf):
-        return self.set_real_fn, (self.handle, vrs, len(vrs), buf)
-
+    # --- stepping ------------------------------------------------------------------------------
     def stepper(self, no_set_prior: int):
-        do, hd, terminated = self.do_step_fn, self.handle, self._terminated
+        do, hd, terminated = self._do_step, self.handle, self._terminated
 
         def step(t: float, h: float) -> int:
             st = do(hd, t, h, no_set_prior)
@@ -175,44 +151,3 @@ class FMI2Slave(Slave):
             last.value = fallback
         self.end_time = float(last.value)
         return True
-
-    # --- FMU state ---------------------------------------------------------------------------------
-    def get_state(self, time: float | None = None) -> ctypes.c_void_p:
-        """``fmi2GetFMUstate``: a new state handle (free it with :meth:`free_state`)."""
-        from fmpy.fmi2 import fmi2FMUstate
-
-        state = fmi2FMUstate()
-        self.call("fmi2GetFMUstate", self.handle, byref(state), time=time)
-        return state
-
-    def set_state(self, state, time: float | None = None) -> None:
-        self.call("fmi2SetFMUstate", self.handle, state, time=time)
-        self.end_time = None  # a termination in the steps undone is undone too
-
-    def free_state(self, state) -> None:
-        if state:
-            self.call("fmi2FreeFMUstate", self.handle, byref(state))
-
-    def reset(self) -> None:
-        """``fmi2Reset``: back to the instantiated state (parameters at their start values)."""
-        self.call("fmi2Reset", self.handle)
-        self.messages.clear()
-        self.state = "instantiated"
-        self.end_time = None
-
-    def terminate(self, time: float | None = None) -> None:
-        """``fmi2Terminate`` (only in a state that allows it)."""
-        if self.state == "stepping":  # not allowed in initialization mode
-            self.call("fmi2Terminate", self.handle, time=time)
-            self.state = "terminated"
-
-    def free(self) -> None:
-        """``fmi2FreeInstance`` and unload the library (idempotent)."""
-        if self.handle is None:
-            return
-        try:
-            self.fmu.fmi2FreeInstance(self.handle)
-        finally:
-            self.handle = None
-            self.fmu.freeLibrary()
-            release(self._key)

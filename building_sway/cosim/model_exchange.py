@@ -132,14 +132,13 @@ class ModelExchangeSlave(Slave):
         super().__init__(component)
         self.settings = integrator_settings(options)
         v = self.version = int(component.fmi_version)
-        p = self._p = f"fmi{v}"
+        p = self._p
         self.GET_FLOAT, self.SET_FLOAT = (("fmi2GetReal", "fmi2SetReal") if v == 2 else
                                           ("fmi3GetFloat64", "fmi3SetFloat64"))
         self._labels = (self.GET_FLOAT, self.SET_FLOAT)
         md = component.model_description
         self.needs_completed = bool(md.modelExchange.needsCompletedIntegratorStep)
         self._instantiate(instance_name or component.name, logging_on)
-        self.handle = self.fmu.component
         dll = self.fmu.dll  # ctypes caches its functions: these carry fmpy's argtypes
         self._der_name = "fmi2GetDerivatives" if v == 2 else \
             "fmi3GetContinuousStateDerivatives"
@@ -168,39 +167,21 @@ class ModelExchangeSlave(Slave):
 
     def _instantiate(self, name: str, logging_on: bool) -> None:
         self._key = None
-        try:
-            if self.version == 2:
-                from fmpy.fmi2 import FMU2Model
+        if self.version == 2:
+            from fmpy.fmi2 import FMU2Model
 
-                from .fmi2 import callbacks_for
+            from .fmi2 import callbacks_for
 
-                self._key, self._callbacks = callbacks_for(self)
-                cls = FMU2Model
-            else:
-                from fmpy.fmi3 import FMU3Model
+            self._key, self._callbacks = callbacks_for(self)
+            self.fmu = self._load(FMU2Model, name)
+            self._instantiate_fmu("fmi2Instantiate (model exchange)",
+                                  callbacks=self._callbacks, loggingOn=logging_on)
+        else:
+            from fmpy.fmi3 import FMU3Model
 
-                cls = FMU3Model
-            self.fmu = cls(guid=self.component.guid, unzipDirectory=self.component.unzipdir,
-                           modelIdentifier=self.component.model_identifier, instanceName=name)
-        except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
-            self._release()
-            raise FMUError(f"component {self.name!r}: cannot load the FMU's shared library: "
-                           f"{exc}") from None
-
-        def log(env, status, category, message):
-            self._on_log(int(status), message.decode("utf-8", "replace") if message else "")
-
-        try:
-            if self.version == 2:
-                self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
-            else:
-                self.fmu.instantiate(loggingOn=logging_on, logMessage=log)
-        except Exception as exc:  # noqa: BLE001
-            self.fmu.freeLibrary()
-            self._release()
-            what = "fmi2Instantiate" if self.version == 2 else "fmi3InstantiateModelExchange"
-            raise FMUError(f"component {self.name!r}: {what} (model exchange) failed ({exc}); "
-                           "FMU log: " + " | ".join(m for _, m in self.messages)) from None
+            self.fmu = self._load(FMU3Model, name)
+            self._instantiate_fmu("fmi3InstantiateModelExchange (model exchange)",
+                                  loggingOn=logging_on, logMessage=self._fmi3_logger())
 
     def _release(self) -> None:
         if self._key is not None:
@@ -464,8 +445,7 @@ class ModelExchangeSlave(Slave):
 
     def exit_initialization(self, time: float) -> None:
         """Exit initialization, the first event iteration, continuous-time mode."""
-        self.call(self._p + "ExitInitializationMode", self.handle, time=time)
-        self.state = "stepping"  # in event mode, then continuous-time mode
+        super().exit_initialization(time)  # in event mode, then continuous-time mode
         self._time = self._now = float(time)
         self._warning = None
         try:
@@ -542,14 +522,9 @@ class ModelExchangeSlave(Slave):
             self.warned(self._warning, time)
         return 1 if self._warning else 0
 
-    def float_reader(self, vrs, n_values: int, buf):
-        extra = (n_values,) if self.version == 3 else ()
-        return self._get_float, (self.handle, vrs, len(vrs), buf) + extra
-
     def float_writer(self, vrs, n_values: int, buf):
         """Sets the inputs ``vrs`` from ``buf`` (see the module docstring for events)."""
-        fn = self._set_float
-        args = (self.handle, vrs, len(vrs), buf) + ((n_values,) if self.version == 3 else ())
+        fn, args = super().float_writer(vrs, n_values, buf)
         # per element: does a change of it need an event (a discrete input)? The FMU
         # refuses a discrete input outside event mode even at an unchanged value, so a
         # change of continuous inputs alone sets those only
@@ -564,9 +539,8 @@ class ModelExchangeSlave(Slave):
         if any(cont_var) and not all(cont_var) and sum(sizes) == n_values:
             sub_vrs = (c_uint * sum(cont_var))(*[vr for vr, c in zip(vrs, cont_var) if c])
             sub = np.zeros(int(np.count_nonzero(continuous)))
-            sub_buf = (c_double * sub.size).from_buffer(sub)
-            sub_args = (self.handle, sub_vrs, len(sub_vrs), sub_buf) + (
-                (sub.size,) if self.version == 3 else ())
+            _, sub_args = super().float_writer(sub_vrs, sub.size,
+                                               (c_double * sub.size).from_buffer(sub))
 
             def set_continuous() -> int:
                 np.compress(continuous, values, out=sub)
@@ -619,9 +593,7 @@ class ModelExchangeSlave(Slave):
     def get_state(self, time: float | None = None) -> _Saved:
         """The FMU state (``fmi2GetFMUstate`` / ``fmi3GetFMUState``) and the integrator's
         state; free it with :meth:`free_state`."""
-        state = c_void_p()
-        self.call("fmi2GetFMUstate" if self.version == 2 else "fmi3GetFMUState",
-                  self.handle, byref(state), time=time)
+        state = super().get_state(time)
         try:
             x = self.states()
         except CallFailed as exc:
@@ -631,15 +603,14 @@ class ModelExchangeSlave(Slave):
 
     def set_state(self, state: _Saved, time: float | None = None) -> None:
         """Restore the FMU state and the integrator's state; re-initialize the integrator."""
-        self.call("fmi2SetFMUstate" if self.version == 2 else "fmi3SetFMUState",
-                  self.handle, state.fmu, time=time)
+        super().set_state(state.fmu, time)
         self._time, self._z_ref = state.time, state.z.copy()
         self._next_event, self._end = state.next_event, state.end
         for key, saved in state.inputs.items():
             if key in self._caches:
                 self._caches[key][:] = saved
         self._typed_last = dict(state.typed)
-        self._inputs_changed, self.end_time = False, None
+        self._inputs_changed = False
         self.DO_STEP = type(self).DO_STEP
         self.GET_FLOAT, self.SET_FLOAT = self._labels
         if state.end is None and self.integrator is not None:
@@ -650,32 +621,14 @@ class ModelExchangeSlave(Slave):
                 raise self.fail(exc.function, exc.status, time) from None
 
     def free_state(self, state: _Saved) -> None:
-        if state.fmu:
-            self.call("fmi2FreeFMUstate" if self.version == 2 else "fmi3FreeFMUState",
-                      self.handle, byref(state.fmu))
+        super().free_state(state.fmu)
 
     def reset(self) -> None:
         """``fmi2Reset`` / ``fmi3Reset``: back to the instantiated state."""
-        self.call(self._p + "Reset", self.handle)
-        self.messages.clear()
-        self.state = "instantiated"
-        self.end_time = None
+        super().reset()
         self._clear()
-
-    def terminate(self, time: float | None = None) -> None:
-        """``fmi2Terminate`` / ``fmi3Terminate`` (only in a state that allows it)."""
-        if self.state == "stepping":  # not allowed in initialization mode
-            self.call(self._p + "Terminate", self.handle, time=time)
-            self.state = "terminated"
 
     def free(self) -> None:
         """Free the instance and unload the library (idempotent)."""
-        if self.handle is None:
-            return
-        try:
-            getattr(self.fmu, self._p + "FreeInstance")(self.handle)
-        finally:
-            self.handle = None
-            self.integrator = None
-            self.fmu.freeLibrary()
-            self._release()
+        self.integrator = None
+        super().free()

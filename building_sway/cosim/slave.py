@@ -32,8 +32,9 @@ from __future__ import annotations
 
 import logging
 from collections import deque
+from ctypes import byref, c_void_p
 
-from ..errors import FMIStatusError
+from ..errors import FMIStatusError, FMUError
 
 __all__ = ["STATUS_NAMES", "TERMINATED", "LOGGER_NAME", "Slave", "status_name"]
 
@@ -68,9 +69,12 @@ def status_name(status: int, version: int = 2) -> str:
 
 
 class Slave:
-    """Base of the adapters: logging, status handling and the typed value access shared
-    by every FMI version and interface. Subclasses set :attr:`fmu` (fmpy's instance),
-    :attr:`handle` and implement the life cycle, :meth:`stepper` and the float path.
+    """Base of the adapters: logging, status handling, the typed value access, the float
+    path and the life-cycle calls shared by every FMI version and interface (FMI 2.0 and
+    3.0 differ there only in the prefix of the function names). Subclasses set :attr:`fmu`
+    (fmpy's instance, see :meth:`_load`), :attr:`handle`, ``_get_float`` / ``_set_float``
+    (the FMU's ctypes getter and setter of 64-bit floats) and implement :meth:`setup`,
+    :meth:`enter_initialization` and :meth:`stepper`.
 
     Attributes
     ----------
@@ -92,6 +96,8 @@ class Slave:
     version = 2
     #: Names of the fast-path functions in messages (the adapters set them).
     GET_FLOAT, SET_FLOAT, DO_STEP = "fmi2GetReal", "fmi2SetReal", "fmi2DoStep"
+    #: FMU-state function names: fmi2GetFMUstate, fmi3GetFMUState, ...
+    _STATE = {2: "FMUstate", 3: "FMUState"}
 
     def __init__(self, component):
         self.component = component
@@ -102,6 +108,46 @@ class Slave:
         self.end_time: float | None = None
         self.fmu = None
         self.handle = None
+
+    @property
+    def _p(self) -> str:
+        """Prefix of the FMI function names (``fmi2``, ``fmi3``)."""
+        return f"fmi{self.version}"
+
+    # --- loading ---------------------------------------------------------------------------
+    def _load(self, cls, instance_name: str):
+        """fmpy's FMU class ``cls`` for this component, its shared library loaded
+        (FMUError if it cannot be)."""
+        c = self.component
+        try:
+            return cls(guid=c.guid, unzipDirectory=c.unzipdir,
+                       modelIdentifier=c.model_identifier, instanceName=instance_name)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
+            self._release()
+            raise FMUError(f"component {self.name!r}: cannot load the FMU's shared library: "
+                           f"{exc}") from None
+
+    def _instantiate_fmu(self, what: str, **kwargs) -> None:
+        """fmpy's ``instantiate(**kwargs)``; on a failure the library is unloaded and
+        FMUError names ``what`` (the FMI function) with the FMU's log."""
+        try:
+            self.fmu.instantiate(**kwargs)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
+            self.fmu.freeLibrary()
+            self._release()
+            raise FMUError(f"component {self.name!r}: {what} failed ({exc}); FMU log: "
+                           + " | ".join(m for _, m in self.messages)) from None
+        self.handle = self.fmu.component
+
+    def _fmi3_logger(self):
+        """An FMI 3.0 ``logMessage`` callback that reaches :meth:`_on_log`."""
+        def log(env, status, category, message):
+            self._on_log(int(status), message.decode("utf-8", "replace") if message else "")
+
+        return log
+
+    def _release(self) -> None:
+        """Forget what the adapter registered for this instance (FMI 2.0: the logger)."""
 
     # --- logging ---------------------------------------------------------------------------
     def _on_log(self, status: int, text: str) -> None:
@@ -242,7 +288,19 @@ class Slave:
             raise self.fail(f"fmi{self.version}{prefix.title()}{var.info.accessor}",
                             exc.status, time) from None
 
-    # --- to be provided by the adapters --------------------------------------------------------
+    # --- the fast path ---------------------------------------------------------------------------
+    def float_reader(self, vrs, n_values: int, buf):
+        """``(function, args)``: ``function(*args)`` reads the 64-bit float variables
+        ``vrs`` (``n_values`` values in all) into ``buf`` and returns the status."""
+        return self._get_float, (self.handle, vrs, len(vrs), buf) + (
+            (n_values,) if self.version >= 3 else ())
+
+    def float_writer(self, vrs, n_values: int, buf):
+        """``(function, args)``: ``function(*args)`` sets ``vrs`` from ``buf``."""
+        return self._set_float, (self.handle, vrs, len(vrs), buf) + (
+            (n_values,) if self.version >= 3 else ())
+
+    # --- life cycle ----------------------------------------------------------------------------
     def setup(self, start: float, stop: float | None) -> None:
         """Record the experiment (FMI 2.0: ``fmi2SetupExperiment``)."""
         raise NotImplementedError
@@ -251,35 +309,51 @@ class Slave:
         raise NotImplementedError
 
     def exit_initialization(self, time: float) -> None:
-        raise NotImplementedError
-
-    def float_reader(self, vrs, n_values: int, buf):
-        """``(function, args)``: ``function(*args)`` reads the 64-bit float variables
-        ``vrs`` (``n_values`` values in all) into ``buf`` and returns the status."""
-        raise NotImplementedError
-
-    def float_writer(self, vrs, n_values: int, buf):
-        """``(function, args)``: ``function(*args)`` sets ``vrs`` from ``buf``."""
-        raise NotImplementedError
+        """``fmiNExitInitializationMode``."""
+        self.call(self._p + "ExitInitializationMode", self.handle, time=time)
+        self.state = "stepping"
 
     def stepper(self, no_set_prior: int):
         """``step(t, h) -> status`` (:data:`TERMINATED` when the FMU asked to end)."""
         raise NotImplementedError
 
-    def get_state(self, time: float | None = None):
-        raise NotImplementedError
-
-    def set_state(self, state, time: float | None = None) -> None:
-        raise NotImplementedError
-
-    def free_state(self, state) -> None:
-        raise NotImplementedError
-
     def reset(self) -> None:
-        raise NotImplementedError
+        """``fmiNReset``: back to the instantiated state (parameters at their start values)."""
+        self.call(self._p + "Reset", self.handle)
+        self.messages.clear()
+        self.state = "instantiated"
+        self.end_time = None
 
     def terminate(self, time: float | None = None) -> None:
-        raise NotImplementedError
+        """``fmiNTerminate`` (only in step mode: not allowed in initialization mode)."""
+        if self.state == "stepping":
+            self.call(self._p + "Terminate", self.handle, time=time)
+            self.state = "terminated"
 
     def free(self) -> None:
-        raise NotImplementedError
+        """``fmiNFreeInstance`` and unload the library (idempotent)."""
+        if self.handle is None:
+            return
+        try:
+            getattr(self.fmu, self._p + "FreeInstance")(self.handle)
+        finally:
+            self.handle = None
+            self.fmu.freeLibrary()
+            self._release()
+
+    # --- FMU state ---------------------------------------------------------------------------------
+    def get_state(self, time: float | None = None):
+        """``fmi2GetFMUstate`` / ``fmi3GetFMUState``: a new state handle (free it with
+        :meth:`free_state`)."""
+        state = c_void_p()
+        self.call(f"{self._p}Get{self._STATE[self.version]}", self.handle, byref(state),
+                  time=time)
+        return state
+
+    def set_state(self, state, time: float | None = None) -> None:
+        self.call(f"{self._p}Set{self._STATE[self.version]}", self.handle, state, time=time)
+        self.end_time = None  # a termination in the steps undone is undone too
+
+    def free_state(self, state) -> None:
+        if state:
+            self.call(f"{self._p}Free{self._STATE[self.version]}", self.handle, byref(state))
