@@ -21,33 +21,25 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import ParameterError, SystemFileError
+from ..errors import SystemFileError
+from ..validation import range_error
 from .ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec, EnumerationType,
                   LinearTransformation, ParameterValue, SystemDescription, write_ssp)
-from .variables import STRUCTURAL_NOTE, check_value, read_variables
+from .ssp_model import SSP_TYPES
+from .ssp_parse import INT32
+from .variables import STRUCTURAL_NOTE, check_value, read_model_description, read_variables
 
 __all__ = ["SystemBuilder", "connectors_of", "enumerations_of", "parameter_values",
            "SSP_TYPES"]
 
-#: FMU variable kind -> SSP connector / ssv type.
-SSP_TYPES = {"float": "Real", "int": "Integer", "bool": "Boolean", "str": "String",
-             "enum": "Enumeration", "bytes": "Binary"}
 
 
-def _model_description(fmu):
-    from fmpy import read_model_description
-
-    try:
-        return read_model_description(str(fmu))
-    except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
-        raise SystemFileError(f"{fmu}: not a readable FMU: {exc}") from None
-
-
-def connectors_of(md) -> tuple[ConnectorSpec, ...]:
-    """SSP connectors of every input and output of an FMU (fmpy's model description); an
-    enumeration connector names its type (:func:`enumerations_of`)."""
+def connectors_of(variables) -> tuple[ConnectorSpec, ...]:
+    """SSP connectors of every input and output of an FMU (``variables``: its
+    :func:`~building_sway.cosim.variables.read_variables`); an enumeration connector names
+    its type (:func:`enumerations_of`)."""
     out = []
-    for v in read_variables(md).values():
+    for v in variables.values():
         if v.causality in ("input", "output") and v.info.kind in SSP_TYPES:
             out.append(ConnectorSpec(v.name, v.causality, SSP_TYPES[v.info.kind],
                                      v.unit or None, enumeration=v.declared_type
@@ -55,18 +47,19 @@ def connectors_of(md) -> tuple[ConnectorSpec, ...]:
     return tuple(out)
 
 
-def enumerations_of(md) -> dict[str, EnumerationType]:
+def enumerations_of(variables) -> dict[str, EnumerationType]:
     """The enumeration types of an FMU's variables, for ``ssd:Enumerations``."""
     return {v.declared_type: EnumerationType(tuple(v.items.items()))
-            for v in read_variables(md).values()
+            for v in variables.values()
             if v.info.kind == "enum" and v.declared_type and v.items}
 
 
-def parameter_values(md, values: Mapping[str, Any], what: str) -> tuple[ParameterValue, ...]:
-    """``values`` (``{variable: value}``) as SSP parameter values of the variables' types
-    (checked: ``ParameterError`` naming ``what.variable``); enumerations may be given by
+def parameter_values(variables, values: Mapping[str, Any], what: str
+                     ) -> tuple[ParameterValue, ...]:
+    """``values`` (``{variable: value}``) as SSP parameter values of the FMU variables'
+    types (``variables``: its :func:`~building_sway.cosim.variables.read_variables`;
+    checked: ``ParameterError`` naming ``what.variable``); enumerations may be given by
     item name or value."""
-    variables = read_variables(md)
     out = []
     for name, value in values.items():
         v = variables.get(name)
@@ -76,11 +69,11 @@ def parameter_values(md, values: Mapping[str, Any], what: str) -> tuple[Paramete
             raise SystemFileError(f"{what}: the FMU has no parameter or input {name!r}")
         value = check_value(v, value, f"{what}.{name}")
         if v.info.kind == "int":  # SSP 1.0 ssv:Integer holds a 32-bit integer
+            lo, hi = INT32
             for x in (value if isinstance(value, tuple) else (value,)):
-                if not -2**31 <= x < 2**31:
-                    raise ParameterError(
-                        f"{what}.{name} = {x!r} is invalid (an SSP ssv:Integer parameter "
-                        f"value is 32 bits); valid range: [{-2**31}, {2**31 - 1}]")
+                if not lo <= x <= hi:
+                    raise range_error(f"{what}.{name}", x, "-", f"[{lo}, {hi}]",
+                                      "an SSP ssv:Integer parameter value is 32 bits")
         if v.info.kind == "enum":
             value = v.item_name(value) or value
         out.append(ParameterValue(name, SSP_TYPES[v.info.kind], value,
@@ -106,8 +99,8 @@ class SystemBuilder:
         self.name = name
         self._types = connector_types
         self._components: list[ComponentSpec] = []
-        self._files: dict[str, Path] = {}
-        self._models: dict[str, Any] = {}
+        self._files: dict[str, Path] = {}  # archive member -> FMU file
+        self._variables: dict[Path, dict] = {}  # FMU file (resolved) -> its variables
         self._connections: list[ConnectionSpec] = []
         self._enumerations: dict[str, EnumerationType] = {}
 
@@ -120,9 +113,11 @@ class SystemBuilder:
         fmu = Path(fmu)
         if not fmu.is_file():
             raise SystemFileError(f"component {name!r}: FMU file {str(fmu)!r} does not exist")
-        md = _model_description(fmu)
-        member = next((m for m, p in self._files.items() if p.resolve() == fmu.resolve()),
-                      None)
+        key = fmu.resolve()
+        if key not in self._variables:
+            self._variables[key] = read_variables(read_model_description(fmu, str(fmu)))
+        variables = self._variables[key]
+        member = next((m for m, p in self._files.items() if p.resolve() == key), None)
         if member is None:
             member = f"resources/{fmu.name}"
             k = 1
@@ -130,17 +125,16 @@ class SystemBuilder:
                 k += 1
                 member = f"resources/{fmu.stem}_{k}{fmu.suffix}"
             self._files[member] = fmu
-        self._models[name] = md
-        for key, enum in (enumerations_of(md).items() if self._types is None
+        for key, enum in (enumerations_of(variables).items() if self._types is None
                           or "Enumeration" in self._types else ()):
             if self._enumerations.setdefault(key, enum) != enum:
                 raise SystemFileError(f"component {name!r}: its enumeration {key!r} has other "
                                       "items than the one of that name already in the system")
-        connectors = tuple(c for c in connectors_of(md)
+        connectors = tuple(c for c in connectors_of(variables)
                            if self._types is None or c.type in self._types)
         self._components.append(ComponentSpec(
             name, member, connectors=connectors,
-            parameters=parameter_values(md, parameters or {}, name),
+            parameters=parameter_values(variables, parameters or {}, name),
             implementation=interface))
         return self
 

@@ -24,7 +24,8 @@ from typing import ClassVar, Mapping, Union
 from ..errors import SystemFileError
 from .units import BaseUnit, conversion
 
-__all__ = ["NS", "FMU_TYPE", "SSD_NAME", "TYPES", "KINDS", "ConnectorSpec", "ParameterValue",
+__all__ = ["NS", "qname", "FMU_TYPE", "SSD_NAME", "TYPES", "KINDS", "SSP_TYPES",
+           "ConnectorSpec", "ParameterValue",
            "ComponentSpec", "LinearTransformation", "BooleanMappingTransformation",
            "IntegerMappingTransformation", "EnumerationMappingTransformation",
            "Transformation", "ConnectionSpec", "EnumerationType", "BaseUnit",
@@ -45,6 +46,15 @@ SSD_NAME = "SystemStructure.ssd"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
 #: The connector kinds of SSP 1.0.
 KINDS = ("input", "output", "inout", "parameter", "calculatedParameter")
+#: Kind of FMU variable value (:attr:`~building_sway.cosim.variables.TypeInfo.kind`) ->
+#: the SSP type that holds it.
+SSP_TYPES = {"float": "Real", "int": "Integer", "bool": "Boolean", "str": "String",
+             "enum": "Enumeration", "bytes": "Binary"}
+
+
+def qname(prefix: str, tag: str) -> str:
+    """``{namespace}tag`` of an element or attribute of the namespace ``prefix`` of :data:`NS`."""
+    return f"{{{NS[prefix]}}}{tag}"
 
 
 @dataclass(frozen=True)
@@ -142,10 +152,6 @@ class LinearTransformation:
         return LinearTransformation(other.factor * self.factor,
                                     other.factor * self.offset + other.offset)
 
-    @property
-    def is_identity(self) -> bool:
-        return self.factor == 1.0 and self.offset == 0.0
-
 
 @dataclass(frozen=True)
 class _Mapping:
@@ -169,10 +175,6 @@ class _Mapping:
         sources = [s for s, _ in self.entries]
         sources += [s for s, _ in other.entries if s not in sources]
         return type(self)(tuple((s, other.apply(self.apply(s))) for s in sources))
-
-    @property
-    def is_identity(self) -> bool:
-        return all(s == t for s, t in self.entries)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from dataclasses import replace
 from ..errors import ParameterError, SystemFileError
 from ..validation import parse_int, parse_real
 from .ssp_flatten import RawConnection, RawSystem, flatten
+from .ssp_model import qname as _q
 from .ssp_model import (
     FMU_TYPE, KINDS, NS, SSD_NAME, TYPES, BooleanMappingTransformation, ComponentSpec,
     ConnectorSpec, EnumerationMappingTransformation, EnumerationType,
@@ -22,19 +23,16 @@ from .ssp_model import (
 )
 from .units import EXPONENTS, BaseUnit, base_unit
 
-__all__ = ["parse_ssd", "parse_xml", "OSP_ANNOTATION"]
+__all__ = ["parse_ssd", "parse_xml", "OSP_ANNOTATION", "INT32"]
 
 #: ``ssc:Annotation/@type`` of OSP's annotations (the fixed step of libcosim).
 OSP_ANNOTATION = "com.opensimulationplatform"
 _PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
-_INT32 = (-2 ** 31, 2 ** 31 - 1)
+#: The range of an SSP ssv:Integer (32 bits).
+INT32 = (-2 ** 31, 2 ** 31 - 1)
 _MAPPINGS = {"BooleanMappingTransformation": BooleanMappingTransformation,
              "IntegerMappingTransformation": IntegerMappingTransformation,
              "EnumerationMappingTransformation": EnumerationMappingTransformation}
-
-
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
 
 
 def _local(tag) -> str:
@@ -67,7 +65,7 @@ def _real(text: str | None, what: str, default: float | None = None) -> float | 
 
 
 def _int(text: str, what: str) -> int:
-    return _checked(parse_int, what, text, lo=_INT32[0], hi=_INT32[1])
+    return _checked(parse_int, what, text, lo=INT32[0], hi=INT32[1])
 
 
 def _duplicate(names: list[str]) -> str | None:

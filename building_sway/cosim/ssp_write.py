@@ -21,6 +21,7 @@ from typing import Mapping
 
 from ..errors import SystemFileError
 from ..results import atomic_write_bytes
+from .ssp_model import qname as _q
 from .ssp_model import (
     NS, SSD_NAME, TYPES, ConnectionSpec, ConnectorSpec, LinearTransformation, ParameterValue,
     SystemDescription,
@@ -29,10 +30,6 @@ from .ssp_parse import OSP_ANNOTATION
 from .units import EXPONENTS
 
 __all__ = ["ssd_xml", "write_ssp"]
-
-
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
 
 
 def _text(value) -> str:

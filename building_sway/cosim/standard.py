@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Mapping
 
 from ..params import SWAY_MODES, Parameters, check_sway_source
-from .ssp import (
-    ComponentSpec, ConnectionSpec, ConnectorSpec, ParameterValue, SystemDescription, write_ssp,
-)
+from .builder import connectors_of, parameter_values
+from .ssp import ComponentSpec, ConnectionSpec, SystemDescription, write_ssp
+from .variables import read_variables
 
 __all__ = ["SWAY_SIGNALS", "MODES", "standard_labels", "standard_description",
            "write_standard_system"]
@@ -44,27 +44,14 @@ def standard_labels(n_modes: int = 1) -> dict[str, str]:
     return out
 
 
-def _connectors(md) -> tuple[ConnectorSpec, ...]:
-    return tuple(ConnectorSpec(v.name, v.causality, v.type, getattr(v, "unit", None) or None)
-                 for v in md.modelVariables if v.causality in ("input", "output"))
-
-
-def _parameters(md, values: Mapping[str, object]) -> tuple[ParameterValue, ...]:
-    out = []
-    for v in md.modelVariables:
-        if v.causality != "parameter" or v.name not in values:
-            continue
-        value = values[v.name]
-        if v.type == "Real":
-            value = float(value)
-        elif v.type == "Integer":
-            value = int(value)
-        elif v.type == "Boolean":
-            value = bool(value)
-        else:
-            value = str(value)
-        out.append(ParameterValue(v.name, v.type, value))
-    return tuple(out)
+def _component(name: str, source: str, md, values: Mapping[str, object]) -> ComponentSpec:
+    """The component running the FMU of model description ``md``, with its connectors and
+    the entries of ``values`` that are parameters of the FMU (in the FMU's order)."""
+    variables = read_variables(md)
+    bound = {n: values[n] for n, v in variables.items()
+             if v.causality == "parameter" and n in values}
+    return ComponentSpec(name=name, source=source, connectors=connectors_of(variables),
+                         parameters=parameter_values(variables, bound, name))
 
 
 def standard_description(params: Parameters, *, building_md, car_md, mode: str = "harmonic",
@@ -91,11 +78,9 @@ def standard_description(params: Parameters, *, building_md, car_md, mode: str =
     sources = dict(sources or {"building": "resources/BuildingSway.fmu",
                                "car": "resources/CableCar.fmu"})
     values = dict(params.flat())
-    building = ComponentSpec(
-        name="building", source=sources["building"], connectors=_connectors(building_md),
-        parameters=_parameters(building_md, {**values, "mode": mode, "seed": seed}))
-    car = ComponentSpec(name="car", source=sources["car"], connectors=_connectors(car_md),
-                        parameters=_parameters(car_md, values))
+    building = _component("building", sources["building"], building_md,
+                          {**values, "mode": mode, "seed": seed})
+    car = _component("car", sources["car"], car_md, values)
     return SystemDescription(
         name="building_sway", system="building_sway", components=(building, car),
         connections=tuple(ConnectionSpec("building", s, "car", s) for s in SWAY_SIGNALS),

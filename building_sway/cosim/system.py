@@ -40,16 +40,17 @@ from __future__ import annotations
 import difflib
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import ParameterError, SystemFileError
 from .graph import feedthrough_loops, gauss_seidel_order
 from .ssp import ConnectionSpec, SystemDescription, read_ssd
-from .transforms import connection_map
-from .variables import (STRUCTURAL_NOTE, Variable, check_value, element_names, parse_value,
-                        read_variables)
+from .ssp_model import SSP_TYPES
+from .transforms import affine, connection_map
+from .variables import (STRUCTURAL_NOTE, Variable, check_value, parse_value,
+                        read_model_description, read_variables)
 
 __all__ = ["ComponentModel", "Coupling", "System", "load_system", "INTERFACES"]
 
@@ -63,8 +64,7 @@ _KIND_TO_CAUSALITY = {"input": ("input",), "output": ("output",),
                       "parameter": ("parameter", "structuralParameter"),
                       "calculatedParameter": ("calculatedParameter",), "inout": ()}
 # SSP connector / ssv value types -> the kinds of FMU variable they fit
-_SSP_KINDS = {"Real": ("float",), "Integer": ("int",), "Boolean": ("bool",),
-              "String": ("str",), "Enumeration": ("enum",), "Binary": ("bytes",)}
+_SSP_KINDS = {t: (k,) for k, t in SSP_TYPES.items()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,6 +199,7 @@ class System:
         self.description = description
         self.components = components
         self.couplings = couplings
+        self._connected = _connected(couplings)  # (component, input) of every connection
         edges = [(c.source, c.dest) for c in couplings]
         self.order, self.cycles = gauss_seidel_order(list(components), edges)
         self.loops = feedthrough_loops(components, couplings)
@@ -212,23 +213,23 @@ class System:
         self.warnings = tuple(notes)
         self._workdir = workdir
 
-    def output_names(self, *, every_type: bool = True) -> list[str]:
-        """``"<component>.<variable>"`` of every output in document order (only 64-bit
-        floats with ``every_type=False``)."""
+    def output_names(self) -> list[str]:
+        """``"<component>.<variable>"`` of every output (of any type but Clock) in document
+        order."""
         return [f"{c.name}.{v.name}" for c in self.components.values()
                 for v in c.variables.values() if v.causality == "output"
-                and v.info.kind != "clock" and (every_type or v.is_float64)]
+                and v.info.kind != "clock"]
 
     def resolve_output(self, qualified: str) -> tuple[str, Variable]:
         """(component, variable) of an output ``"<component>.<variable>"`` of any type."""
-        comp, var = self._split(qualified, "output")
+        comp, var = self._split(qualified)
         v = self.components[comp].variable(var, f"output {qualified!r}")
         if v.causality != "output" or v.info.kind == "clock":
             raise SystemFileError(f"{qualified!r} is a {v.type} {v.causality}, not an output "
                                   "that can be recorded")
         return comp, v
 
-    def _split(self, qualified: str, what: str) -> tuple[str, str]:
+    def _split(self, qualified: str) -> tuple[str, str]:
         for comp in sorted(self.components, key=len, reverse=True):
             if qualified.startswith(comp + "."):
                 return comp, qualified[len(comp) + 1:]
@@ -238,15 +239,14 @@ class System:
     def settable(self, qualified: str) -> tuple[str, Variable]:
         """(component, variable) of a parameter or an input that is not connected."""
         try:
-            comp, var = self._split(qualified, "parameter")
+            comp, var = self._split(qualified)
         except SystemFileError as exc:
             raise ParameterError(str(exc)) from None
         v = self.components[comp].variables.get(var)
-        connected = {(c.dest, c.dest_var.name) for c in self.couplings}
         if v is not None and v.causality == "structuralParameter":
             raise ParameterError(f"parameter {qualified!r}: {STRUCTURAL_NOTE}")
         if v is None or v.causality not in ("parameter", "input") \
-                or (comp, var) in connected or v.variability == "constant":
+                or (comp, var) in self._connected or v.variability == "constant":
             raise ParameterError(f"parameter {qualified!r}: component {comp!r} has no "
                                  f"parameter or unconnected input {var!r}")
         return comp, v
@@ -256,13 +256,6 @@ class System:
         after the FMU variable (``ParameterError`` naming it if the text does not fit)."""
         comp, v = self.settable(qualified)
         return parse_value(v, text, qualified)
-
-    def columns_of(self, names) -> list[str]:
-        """CSV column names of recorded outputs (arrays: one per element)."""
-        out = []
-        for n in names:
-            out += element_names(n, self.resolve_output(n)[1])
-        return out
 
     def close(self) -> None:
         """Delete the extracted FMUs."""
@@ -297,7 +290,7 @@ def _fmi_version(local: Path) -> str | None:
 
 
 def _load_fmu(name: str, source: str, local: Path, unzip_root: Path, cache: dict):
-    from fmpy import extract, read_model_description
+    from fmpy import extract
 
     key = str(local.resolve())
     if key in cache:
@@ -307,10 +300,7 @@ def _load_fmu(name: str, source: str, local: Path, unzip_root: Path, cache: dict
     if version is not None and version.split(".")[0] not in ("2", "3"):
         raise SystemFileError(f"{label}: {source!r} is an FMI {version} FMU; this master "
                               "runs FMI 2.0 and 3.0 FMUs")
-    try:
-        md = read_model_description(str(local))
-    except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
-        raise SystemFileError(f"{label}: {source!r} is not a readable FMU: {exc}") from None
+    md = read_model_description(local, f"{label}: {source!r}")
     unzipdir = extract(str(local), unzipdir=str(unzip_root / f"fmu{len(cache)}"))
     cache[key] = (md, unzipdir)
     return cache[key]
@@ -326,7 +316,7 @@ def _choose_interface(name: str, source: str, md, implementation: str, wanted) -
         if want not in INTERFACES:
             raise ParameterError(f"interface = {want!r} is invalid for component {name!r}; "
                                  "valid range: one of 'CoSimulation', 'ModelExchange'")
-    if implementation not in ("any", None) and want is None:
+    if implementation != "any" and want is None:
         want = implementation
     if not have:
         others = " (it has only scheduled execution)" if getattr(
@@ -375,11 +365,10 @@ def _check_parameters(comp: ComponentModel, units) -> dict:
             raise SystemFileError(f"{what} is given as {p.type}, but the FMU variable is "
                                   f"{var.type}")
         value = p.value
-        if var.info.kind == "float" and getattr(p, "unit", None) and var.unit \
-                and p.unit != var.unit and not isinstance(value, bool):
+        if var.info.kind == "float" and not isinstance(value, bool):
             f, o = conversion(p.unit, var.unit, units, what=what)
-            value = (tuple(float(v) * f + o for v in value) if isinstance(value, tuple)
-                     else float(value) * f + o)
+            if (f, o) != (1.0, 0.0):
+                value = affine(value, f, o)
         try:
             values[p.name] = check_value(var, value, f"{comp.name}.{p.name}")
         except ParameterError as exc:
@@ -392,7 +381,7 @@ def _couplings(desc: SystemDescription, comps: dict[str, ComponentModel],
     out: list[Coupling] = []
     seen: dict[tuple[str, str], ConnectionSpec] = {}
     for c in desc.connections:
-        label = f"connection {c.start} -> {c.end}"
+        label = c.label
         for elem, conn in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
             if elem not in comps:
                 close = difflib.get_close_matches(elem, list(comps), n=3)
@@ -443,8 +432,12 @@ def _unit(spec, connector: str) -> str | None:
     return None
 
 
+def _connected(couplings) -> set[tuple[str, str]]:
+    return {(c.dest, c.dest_var.name) for c in couplings}
+
+
 def _unconnected(comps: dict[str, ComponentModel], couplings, strict: bool) -> list[str]:
-    connected = {(c.dest, c.dest_var.name) for c in couplings}
+    connected = _connected(couplings)
     out = []
     for comp in comps.values():
         for v in comp.variables.values():
@@ -500,7 +493,7 @@ def load_system(path: str | os.PathLike, *, strict: bool = False, interface=None
             local = reader.extract(spec.source, root / "sources")
             md, unzipdir = _load_fmu(spec.name, spec.source, local, root / "unzipped", cache)
             chosen = _choose_interface(spec.name, spec.source, md,
-                                       getattr(spec, "implementation", "any"), interface)
+                                       spec.implementation, interface)
             try:
                 variables = read_variables(md)
             except SystemFileError as exc:
@@ -511,8 +504,9 @@ def load_system(path: str | os.PathLike, *, strict: bool = False, interface=None
                                   fmi_version=int(md.fmiVersion.split(".")[0]),
                                   interface=chosen)
             _check_connectors(comp, spec)
-            comp.parameters.update({n: _Bound(comp.parameters[n], v) for n, v in
-                                    _check_parameters(comp, desc.units).items()})
+            # the values checked, in the FMU variables' units
+            comp.parameters.update({n: replace(comp.parameters[n], value=v, unit=None)
+                                    for n, v in _check_parameters(comp, desc.units).items()})
             comps[spec.name] = comp
         _check_once_per_process(comps)
         couplings = _couplings(desc, comps, specs)
@@ -522,27 +516,11 @@ def load_system(path: str | os.PathLike, *, strict: bool = False, interface=None
         workdir.cleanup()
         raise
     reader.close()
-    notes = list(getattr(desc, "warnings", ()) or ())
+    notes = list(desc.warnings)
     if unconnected:
         notes.append("inputs neither connected nor given a value keep their start values: "
                      + ", ".join(unconnected))
     return System(desc, comps, couplings, workdir, tuple(unconnected), tuple(notes))
-
-
-@dataclass(frozen=True)
-class _Bound:
-    """A parameter binding with its value checked against the FMU variable."""
-
-    spec: Any
-    value: Any
-
-    @property
-    def name(self) -> str:
-        return self.spec.name
-
-    @property
-    def type(self) -> str:
-        return self.spec.type
 
 
 def _check_once_per_process(comps: dict[str, ComponentModel]) -> None:

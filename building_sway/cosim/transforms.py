@@ -25,9 +25,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SystemFileError
+from .ssp_model import SSP_TYPES, LinearTransformation
 from .variables import check_value
 
-__all__ = ["connection_map"]
+__all__ = ["connection_map", "affine"]
 
 
 def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=None
@@ -38,8 +39,6 @@ def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=Non
     when the value passes unchanged. ``start_unit`` / ``end_unit``: the connectors'
     declared units (default: the variables'). Raises ``SystemFileError`` naming the
     connection when the types do not fit."""
-    from .ssp import LinearTransformation
-
     sk, dk = src.info.kind, dst.info.kind
     tr = c.transformation
     linear = tr is None or isinstance(tr, LinearTransformation)
@@ -61,7 +60,7 @@ def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=Non
             not c.suppress_unit_conversion else ""
         if (f, o) == (1.0, 0.0):
             return 1.0, 0.0, None, note
-        return f, o, (lambda x, f=f, o=o: _affine(x, f, o)), note
+        return f, o, (lambda x, f=f, o=o: affine(x, f, o)), note
     if tr is not None and linear:
         raise SystemFileError(f"{label}: ssc:LinearTransformation applies to floating-point "
                               f"values, not to {src.type} -> {dst.type}")
@@ -75,10 +74,9 @@ def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=Non
                                   "connect variables of one type or give the connection an "
                                   "SSP mapping transformation")
         return 1.0, 0.0, None, ""
-    fits = {"BooleanMappingTransformation": (("bool", "bool"),),
-            "IntegerMappingTransformation": (("int", "int"), ("enum", "enum")),
-            "EnumerationMappingTransformation": (("enum", "enum"),)}.get(kind, ())
-    if (sk, dk) not in fits:
+    # a mapping maps values of one kind, of one of the SSP types it applies to
+    kinds = {k for k, ssp in SSP_TYPES.items() if ssp in tr.types}
+    if sk != dk or sk not in kinds:
         raise SystemFileError(f"{label}: ssc:{kind} does not map {src.type} to {dst.type}")
     if kind == "EnumerationMappingTransformation":
         try:  # item names -> values of the two enumerations
@@ -91,7 +89,7 @@ def connection_map(c, src, dst, label: str, units, start_unit=None, end_unit=Non
         table = dict(tr.entries)
     if sk == "enum":  # unmapped values pass unchanged (SSP): only if the target has them
         unmapped = set(src.items.values()) - set(table)
-        missing = sorted(v for v in unmapped if v not in set(dst.items.values()))
+        missing = sorted(unmapped - set(dst.items.values()))
         if missing and dst.items:
             raise SystemFileError(f"{label}: enumeration values {missing} of {c.start} are "
                                   f"not mapped by the ssc:{kind} and {c.end} has no such items")
@@ -109,7 +107,8 @@ def _enum(v) -> str:
     return f" ({v.declared_type})" if v.info.kind == "enum" and v.declared_type else ""
 
 
-def _affine(x, f: float, o: float):
+def affine(x, f: float, o: float):
+    """``f * x + o`` of a float, a tuple of floats (an array variable) or an array."""
     if isinstance(x, tuple):
         return tuple(float(v) * f + o for v in x)
     return float(x) * f + o if not isinstance(x, np.ndarray) else x * f + o

@@ -23,8 +23,8 @@ import numpy as np
 
 from ..errors import ParameterError, SystemFileError
 
-__all__ = ["Variable", "TYPES", "TypeInfo", "read_variables", "parse_value", "check_value",
-           "element_names", "FLOAT64"]
+__all__ = ["Variable", "TYPES", "TypeInfo", "type_info", "read_model_description",
+           "read_variables", "parse_value", "check_value", "element_names", "FLOAT64"]
 
 
 @dataclass(frozen=True)
@@ -73,10 +73,20 @@ TYPES: dict[str, TypeInfo] = {
     "UInt64": TypeInfo("uint64", "int", "u8", "UInt64", 64, False),
     "Binary": TypeInfo("bytes", "bytes", "O", "Binary"),
     "Clock": TypeInfo("clock", "clock", "?", "Clock"),
-    # Enumerations are read and set through Integer (FMI 2.0) or Int64 (FMI 3.0): see
-    # Variable.info, which picks the accessor by version
+    # Enumerations are read and set through Int64 (FMI 3.0) or Integer (FMI 2.0: see
+    # type_info, which picks the accessor by version)
     "Enumeration": TypeInfo("enum", "enum", "i8", "Int64", 64),
 }
+_ENUM_FMI2 = TypeInfo("enum", "enum", "i4", "Integer", 32)
+
+
+def type_info(type_name: str, fmi_version: int) -> TypeInfo:
+    """The :class:`TypeInfo` of an FMI type name (enumerations: by version)."""
+    if type_name == "Enumeration" and fmi_version == 2:
+        return _ENUM_FMI2
+    return TYPES[type_name]
+
+
 FLOAT64 = "float64"
 
 
@@ -131,10 +141,7 @@ class Variable:
     @property
     def info(self) -> TypeInfo:
         """The :class:`TypeInfo` of this variable's type (enumerations: by version)."""
-        info = TYPES[self.type]
-        if self.type == "Enumeration" and self.fmi_version == 2:
-            return TypeInfo("enum", "enum", "i4", "Integer", 32)
-        return info
+        return type_info(self.type, self.fmi_version)
 
     @property
     def value_type(self) -> str:
@@ -185,6 +192,17 @@ def _start(v, info: TypeInfo, shape) -> Any:
     return out[0] if out else None
 
 
+def read_model_description(path, what: str):
+    """fmpy's model description of the FMU file ``path``; SystemFileError naming ``what``
+    when it is not a readable FMU."""
+    from fmpy import read_model_description as read
+
+    try:
+        return read(str(path))
+    except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
+        raise SystemFileError(f"{what} is not a readable FMU: {exc}") from None
+
+
 def read_variables(md) -> dict[str, Variable]:
     """Name -> :class:`Variable` for every variable of fmpy's ``ModelDescription`` (FMI 3.0
     aliases, which fmpy lists as extra variables with the same value reference, are
@@ -207,8 +225,7 @@ def read_variables(md) -> dict[str, Variable]:
         items = {}
         if vtype == "Enumeration" and declared is not None:
             items = {i.name: int(i.value) for i in getattr(declared, "items", []) or []}
-        info = TYPES[vtype] if not (vtype == "Enumeration" and version == 2) else \
-            TypeInfo("enum", "enum", "i4", "Integer", 32)
+        info = type_info(vtype, version)
         try:
             start = _start(v, info, shape)
         except (TypeError, ValueError):
