@@ -73,6 +73,7 @@ class _FloatInputs:
     def __init__(self, slave: Slave, couplings, y_index, Y: np.ndarray, U: np.ndarray,
                  lo: int):
         self.slave = slave
+        self.sources = {c.source for c in couplings}
         src, factor, offset = [], [], []
         for c in couplings:
             y0 = y_index[(c.source, c.source_var.name)]
@@ -87,6 +88,7 @@ class _FloatInputs:
         self.transformed = bool(np.any(self.factor != 1.0) or np.any(self.offset != 0.0))
         first = np.cumsum([0] + [c.dest_var.size for c in couplings])  # element offsets
         self.chains = [[int(first[p]) for p in chain] for chain in _chains(couplings)]
+        self._order = max((len(c) for c in self.chains), default=0)  # longest chain
         self.shift = False  # set by the coupler: Taylor chains re-expanded (Gauss-Seidel)
         contiguous = bool(np.all(np.diff(self.src) == 1))
         self.direct = contiguous and not self.transformed
@@ -96,7 +98,7 @@ class _FloatInputs:
         else:
             buf = (c_double * self.n).from_buffer(U, lo * 8)
             self.u = U[lo:lo + self.n]
-        self._U, self._lo, self._buf = U, lo, buf
+        self._U, self._lo = U, lo
         self.vrs = (c_uint * len(couplings))(*[c.dest_var.vr for c in couplings])
         self.call = slave.float_writer(self.vrs, self.n, buf)
 
@@ -108,8 +110,8 @@ class _FloatInputs:
         if self.direct:  # the shifted values need a buffer of their own
             self.direct = False
             self.u = self._U[self._lo:self._lo + self.n]
-            self._buf = (c_double * self.n).from_buffer(self._U, self._lo * 8)
-            self.call = self.slave.float_writer(self.vrs, self.n, self._buf)
+            buf = (c_double * self.n).from_buffer(self._U, self._lo * 8)
+            self.call = self.slave.float_writer(self.vrs, self.n, buf)
 
     def gather(self, Y: np.ndarray, h: float = 0.0) -> None:
         if self.direct:
@@ -120,14 +122,16 @@ class _FloatInputs:
             self.u += self.offset
         if self.shift:
             u = self.u
+            terms = [1.0]  # (-h)^k / k!
+            for k in range(1, self._order):
+                terms.append(terms[-1] * (-h / k))
             for chain in self.chains:
                 vals = [float(u[p]) for p in chain]
                 k_max = len(chain)
                 for j in range(k_max):
-                    acc, term = 0.0, 1.0
+                    acc = 0.0
                     for k in range(k_max - j):
-                        acc += term * vals[j + k]
-                        term *= -h / (k + 1)
+                        acc += terms[k] * vals[j + k]
                     u[chain[j]] = acc
 
 
@@ -187,6 +191,8 @@ class Coupler:
                 self.y_names += element_names(f"{name}.{var}", comps[name].variables[var])
         self.Y = np.zeros(max(len(self.y_names), 1))
         self._out: dict[str, tuple] = {}
+        #: component -> (lo, hi): its outputs in Y[lo:hi]
+        self.y_slices: dict[str, tuple[int, int]] = {}
         for name in self.order:
             names = floats[name]
             if names:
@@ -194,6 +200,7 @@ class Coupler:
                 var = comps[name].variables
                 lo = self.y_index[(name, names[0])]
                 n = sum(var[v].size for v in names)
+                self.y_slices[name] = (lo, lo + n)
                 buf = (c_double * n).from_buffer(self.Y, lo * 8)
                 vrs = (c_uint * len(names))(*[var[v].vr for v in names])
                 fn, args = s.float_reader(vrs, n, buf)
@@ -340,9 +347,7 @@ class Coupler:
         inputs whose sources stepped first re-expanded about t)."""
         rank = {n: i for i, n in enumerate(self.order)}
         for name, spec in self._in.items():
-            sources = {c.source for c in self.system.couplings
-                       if c.dest == name and c.float64}
-            if spec.chains and all(rank[s] < rank[name] for s in sources):
+            if spec.chains and all(rank[s] < rank[name] for s in spec.sources):
                 spec.use_shift()
         plan = [(name, self.slaves[name], self.slaves[name].stepper(self.no_set_prior))
                 for name in self.order]

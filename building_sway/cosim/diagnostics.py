@@ -33,34 +33,33 @@ class GridWatch:
     """
 
     def __init__(self, coupler):
-        self.slices = {}
-        for (comp, var), i in coupler.y_index.items():
-            lo, hi = self.slices.get(comp, (i, i))
-            size = coupler.system.components[comp].variables[var].size
-            self.slices[comp] = (min(lo, i), max(hi, i + size))
-        self.last = {c: None for c in self.slices}
+        # each component's outputs are one contiguous slice of Y, in order
+        slices = sorted(coupler.y_slices.items(), key=lambda item: item[1])
+        self._names = [comp for comp, _ in slices]
+        self._starts = np.array([lo for _, (lo, _) in slices], dtype=np.intp)
+        self._stop = slices[-1][1][1] if slices else 0
+        self._last = np.full(self._stop, np.nan)  # NaN: the first step counts as moved
+        self._moved = np.zeros(len(slices), dtype=np.int64)
         self.steps = 0
-        self.moved = {c: 0 for c in self.slices}
         self.components = coupler.system.components
         self.sources = {c: set() for c in self.components}
         for link in coupler.system.couplings:
             self.sources[link.dest].add(link.source)
 
     def stepped(self, y: np.ndarray) -> None:
+        """Count the components whose outputs differ from those of the step before."""
         self.steps += 1
-        for comp, (lo, hi) in self.slices.items():
-            now = y[lo:hi]
-            prev = self.last[comp]
-            if prev is None or not np.array_equal(prev, now):
-                self.moved[comp] += 1
-                self.last[comp] = now.copy()
+        if self._names:
+            now = y[:self._stop]
+            self._moved += np.logical_or.reduceat(now != self._last, self._starts)
+            self._last[:] = now
 
-    def report(self, h: float) -> list[tuple[str, float, float | None]]:
+    def report(self, h: float) -> list[tuple[str, float, float | None, tuple[str, ...]]]:
         """(component, fraction of steps its outputs moved, declared internal step or
-        None) of the components that stood still in a quarter of the steps or more, but
-        moved in some."""
+        None, the components downstream that only follow it) of the components that stood
+        still in a quarter of the steps or more, but moved in some."""
         still = {}
-        for comp, moved in self.moved.items():
+        for comp, moved in zip(self._names, self._moved.tolist()):
             frac = moved / self.steps if self.steps >= 8 else 1.0
             if 0.0 < frac <= 0.75 and moved > 1:
                 still[comp] = frac
@@ -68,8 +67,8 @@ class GridWatch:
         # feedthrough): the cause is upstream
         causes = [c for c in still if not (self.sources[c] and self.sources[c] <= set(still))]
         followers = [c for c in still if c not in causes]
-        return [(c, still[c], _declared_step(self.components[c]),
-                 tuple(f for f in followers)) for c in (causes or list(still))]
+        return [(c, still[c], _declared_step(self.components[c]), tuple(followers))
+                for c in (causes or list(still))]
 
 
 def _declared_step(component) -> float | None:

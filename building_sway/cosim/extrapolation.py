@@ -64,8 +64,8 @@ from ..errors import AttemptFailed, RunStopped
 from .coupling import Coupler
 from .diagnostics import GridWatch, grid_message
 from .recorder import Recorder
-from .slave import status_name
-from .stepping import _fail, check_divergence, check_terminated, progress_bar, squared_limit
+from .stepping import (_fail, check_divergence, check_terminated, discarded, progress_bar,
+                       squared_limit)
 
 __all__ = ["run_global_error_control", "ORDER_BAND", "TARGET", "AGREE"]
 
@@ -200,6 +200,13 @@ def _check_limit(coupler: Coupler, values: np.ndarray, t: float, limit: float,
                           f"{100 * agree:.3g} %)") from None
 
 
+def _kept(stats: dict, t0: float, tick: float, m: int, n: int) -> None:
+    """The kept steps h = m ticks of an attempt up to tick ``n``: n_steps and history."""
+    starts = t0 + np.arange(0, n, m) * tick
+    stats["n_steps"] = starts.size
+    stats["history"] = np.column_stack([starts, np.full(starts.size, m * tick)])
+
+
 def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, stats, start,
              m: int):
     """One run t_start -> t_end with the chains h = m ticks, 2h, 4h; returns the largest
@@ -228,16 +235,7 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
     bar = progress_bar(cfg.progress, total // period)
     # the non-float outputs recorded beside R_h are the h chain's (at n + 2m and n + 4m)
     typed = coupler.typed_values if coupler.typed_outputs else None
-    typed_h = [{}, {}]
-
-    def record(t: float, values: np.ndarray, k: int) -> None:
-        if typed is None:
-            recorder.record(t, values)
-            return
-        held = dict(typed)  # those of the chain the FMUs hold, which steps on
-        typed.update(typed_h[k])
-        recorder.record(t, values)
-        typed.update(held)
+    typed_h = [None, None]
 
     try:
         for n in range(0, total, period):
@@ -255,17 +253,15 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                     fail = step(t0 + a * tick, size * tick)
                     stats["n_fmu_steps"] += n_comp
                     if coupler.terminated is not None:  # results up to the last period
-                        stats["n_steps"] = n // m
-                        stats["history"] = np.column_stack(
-                            [t0 + np.arange(0, n, m) * tick, np.full(n // m, m * tick)])
+                        _kept(stats, t0, tick, m, n)
                         stats["attempts"].append({"step_s": m * tick,
                                                   "why": "an FMU ended the simulation"})
                         check_terminated(coupler)
                     if fail:
                         if fail[2] != 2:  # error, fatal, pending: no retry
                             raise _fail(fail, t0 + a * tick)
-                        raise AttemptFailed(f"{fail[0].name}: {status_name(2, fail[0].version)} at t = "
-                                      f"{t0 + a * tick:.9g} s (step {size * tick:.6g} s)")
+                        raise AttemptFailed(f"{discarded(fail, t0 + a * tick)} (step "
+                                            f"{size * tick:.6g} s)")
                     if not (y @ y <= lim2):
                         try:
                             check_divergence(coupler, t0 + (a + size) * tick,
@@ -304,23 +300,22 @@ def _attempt(coupler: Coupler, recorder: Recorder, estimates: Recorder, cfg, sta
                 max12 = max(max12, float(np.max(np.abs(d12) * scale)))
                 agree = float(np.max(np.abs(d01)) / np.max(np.abs(y0)))
             if not math.isfinite(err):
-                raise AttemptFailed(f"non-finite error estimate at t = {t0 + (n + period) * tick:.9g} s")
+                raise AttemptFailed("non-finite error estimate at t = "
+                                    f"{t0 + (n + period) * tick:.9g} s")
             worst = max(worst, err)
             np.maximum(est_max, est, out=est_max)
             if (n + 2 * m) % every == 0:
                 r_mid = mids[0] + (mids[0] - mids[1]) / r1
                 _check_limit(coupler, r_mid, t0 + (n + 2 * m) * tick, cfg.output_limit, agree)
-                record(t0 + (n + 2 * m) * tick, r_mid, 0)
+                recorder.record(t0 + (n + 2 * m) * tick, r_mid, typed_h[0])
             if (n + period) % every == 0 or n + period == total:
                 _check_limit(coupler, r_h, t0 + (n + period) * tick, cfg.output_limit, agree)
-                record(t0 + (n + period) * tick, r_h, 1)
+                recorder.record(t0 + (n + period) * tick, r_h, typed_h[1])
                 estimates.record(t0 + (n + period) * tick, est_max)
                 est_max[:] = 0.0
             if bar is not None:
                 bar.update(1)
-        stats["n_steps"] = total // m
-        starts = t0 + np.arange(0, total, m) * tick
-        stats["history"] = np.column_stack([starts, np.full(starts.size, m * tick)])
+        _kept(stats, t0, tick, m, total)
         ratio = max12 / max01 if max01 > 0 else 0.0
         stats["grid"] = grid.report(m * tick)
         return worst, (max01, ratio)

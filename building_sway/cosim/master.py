@@ -374,7 +374,8 @@ class Master:
         names = config.record if config.record is not None else tuple(system.output_names())
         self.record_names = tuple(names)
         self._record_vars = [system.resolve_output(n) for n in names]
-        self.columns = tuple(system.columns_of(names))
+        self.columns = tuple(col for n, (_, v) in zip(names, self._record_vars)
+                             for col in element_names(n, v))
         dup = sorted({n for n in names if list(names).count(n) > 1})
         if dup:
             raise ParameterError(f"record lists {dup[0]!r} more than once")
@@ -449,9 +450,6 @@ class Master:
         for s in self.slaves.values():
             s.enter_initialization(cfg.t_start)
 
-    def _record_layout(self, coupler):
-        return _record_columns(coupler, self._record_vars, self.record_names)
-
     # --- running ------------------------------------------------------------------------------
     def run(self, parameters: Mapping[str, Any] | None = None) -> CosimResult:
         """One co-simulation run.
@@ -489,7 +487,8 @@ class Master:
             coupler = Coupler(self.slaves, self.system,
                               [(c, v.name) for c, v in self._record_vars], self.order)
             coupler.no_set_prior = 0 if cfg.uses_rollback else 1
-            names, index, typed = self._record_layout(coupler)
+            names, index, typed = _record_columns(coupler, self._record_vars,
+                                                  self.record_names)
             recorder = Recorder(names, index, cfg.n_steps // cfg.record_every + 2, typed,
                                 self.columns, coupler.typed_values)
             if cfg.global_error_control:

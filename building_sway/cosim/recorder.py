@@ -65,8 +65,9 @@ class Recorder:
         self.names = tuple(order) if order is not None else (
             self.float_names + tuple(t[0] for t in self._typed))
 
-    def record(self, time: float, values: np.ndarray) -> None:
-        """Append the row (time, values[source_index], the current typed values)."""
+    def record(self, time: float, values: np.ndarray, typed=None) -> None:
+        """Append the row (time, values[source_index], the typed values: those of
+        ``typed`` if given, else the current ones of ``typed_source``)."""
         n = self._n
         if n == self._rows.shape[0]:
             self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
@@ -75,8 +76,8 @@ class Recorder:
         row[1:] = values[self._index]
         self._n = n + 1
         if self._typed:
-            typed = self._source
-            del self._typed_rows[n:]
+            if typed is None:
+                typed = self._source
             self._typed_rows.append(tuple(
                 typed[key] if element is None else typed[key][element]
                 for _, _, key, element in self._typed))
@@ -85,11 +86,6 @@ class Recorder:
         """Forget all rows (keeps the allocation)."""
         self._n = 0
         self._typed_rows.clear()
-
-    def truncate(self, n: int) -> None:
-        """Keep the first ``n`` rows."""
-        self._n = min(self._n, int(n))
-        del self._typed_rows[self._n:]
 
     def __len__(self) -> int:
         return self._n

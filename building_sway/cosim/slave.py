@@ -227,9 +227,10 @@ class Slave:
 
     def typed_reader(self, names):
         """``read(time) -> values``: the current values of the named variables (of any type;
-        a tuple for an array), in that order. Integers, booleans, enumerations and 32-bit
-        floats are read through the FMU's ctypes functions into buffers made once (one call
-        per type); strings and binaries through fmpy. Raises FMIStatusError on a failure."""
+        a tuple for an array), in that order (one list, refilled by every call). Integers,
+        booleans, enumerations and 32-bit floats are read through the FMU's ctypes functions
+        into buffers made once (one call per type); strings and binaries through fmpy.
+        Raises FMIStatusError on a failure."""
         from ctypes import c_uint
 
         groups: dict[str, list] = {}
@@ -240,39 +241,41 @@ class Slave:
         for accessor, items in groups.items():
             ctype = _CTYPES.get((self.version, accessor))
             if ctype is None:  # strings, binaries: fmpy builds the buffers
-                calls.append((None, accessor, items, None, None))
+                calls.append((None, accessor, [i for i, _ in items],
+                              tuple(v.name for _, v in items), None, None))
                 continue
             n = sum(v.size for _, v in items)
             vrs = (c_uint * len(items))(*[v.vr for _, v in items])
             buf = (ctype * n)()
             fn = getattr(self.fmu.dll, f"fmi{self.version}Get{accessor}")
             args = (self.handle, vrs, len(items), buf) + ((n,) if self.version >= 3 else ())
-            calls.append((fn, accessor, items, args, buf))
+            # per variable: (its index in names, first element in buf, size or None for a
+            # scalar, whether it is a boolean)
+            layout, k = [], 0
+            for i, var in items:
+                layout.append((i, k, var.size if var.shape else None, var.info.kind == "bool"))
+                k += var.size
+            calls.append((fn, f"fmi{self.version}Get{accessor}", layout, None, args, buf))
         out = [None] * len(names)
 
         def read(time: float | None = None) -> list:
-            for fn, accessor, items, args, buf in calls:
+            for fn, function, layout, by_name, args, buf in calls:
                 if fn is None:
-                    values = self.get_values([v.name for _, v in items], time=time)
-                    for (i, _), value in zip(items, values):
+                    for i, value in zip(layout, self.get_values(by_name, time=time)):
                         out[i] = value
                     continue
                 st = fn(*args)
                 if st > 1:
-                    raise self.fail(f"fmi{self.version}Get{accessor}", st, time)
+                    raise self.fail(function, st, time)
                 if st == 1:
-                    self.warned(f"fmi{self.version}Get{accessor}", time)
-                k = 0
-                for i, var in items:
-                    if var.shape:
-                        value = tuple(buf[k:k + var.size])
+                    self.warned(function, time)
+                for i, k, size, boolean in layout:
+                    if size is None:
+                        out[i] = bool(buf[k]) if boolean else buf[k]
                     else:
-                        value = buf[k]
-                    if var.info.kind == "bool":
-                        value = tuple(map(bool, value)) if var.shape else bool(value)
-                    out[i] = value
-                    k += var.size
-            return list(out)
+                        value = buf[k:k + size]
+                        out[i] = tuple(map(bool, value)) if boolean else tuple(value)
+            return out
 
         return read
 

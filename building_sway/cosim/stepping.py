@@ -21,7 +21,7 @@ from .recorder import Recorder
 from .slave import status_name
 from ..errors import FMIStatusError, RunStopped, SimulationTerminated
 
-__all__ = ["run_fixed", "run_error_control", "check_divergence", "check_terminated",
+__all__ = ["run_fixed", "run_error_control", "check_divergence", "check_terminated", "discarded",
            "squared_limit", "progress_bar"]
 
 
@@ -70,6 +70,11 @@ def _fail(fail, t: float, note: str = "") -> FMIStatusError:
     return slave.fail(function, status, t, note)
 
 
+def discarded(fail, t: float) -> str:
+    """``"<component>: fmiNDiscard at t = ... s"``, the start of a retry's message."""
+    return f"{fail[0].name}: {status_name(2, fail[0].version)} at t = {t:.9g} s"
+
+
 def run_fixed(coupler: Coupler, recorder: Recorder, cfg, stats: dict) -> float:
     """Fixed steps (retried in 2, 4, ... sub-steps after a discard when rollback is on);
     returns the time reached. ``stats`` collects n_steps, n_rejected, n_fmu_steps, min_step."""
@@ -104,7 +109,8 @@ def run_fixed(coupler: Coupler, recorder: Recorder, cfg, stats: dict) -> float:
                 if t1 - t < min_step:
                     min_step = t1 - t
             stats["n_steps"] = k + 1
-            check_terminated(coupler)
+            if coupler.terminated is not None:
+                check_terminated(coupler)
             if not (y @ y <= lim2):
                 check_divergence(coupler, t1, cfg.output_limit)
             if (k + 1) % every == 0 or k + 1 == n_steps:
@@ -146,7 +152,7 @@ def _substeps(coupler: Coupler, step, cfg, n: int, big: int, tick: float, stats)
                 raise _fail(fail, a, f"discarded even as {parts} sub-steps of "
                                      f"{m * tick:.3g} s (max_halvings = {cfg.max_halvings})")
             coupler.warnings.append(
-                f"{fail[0].name}: {status_name(2, fail[0].version)} at t = {a:.9g} s; retrying the step "
+                f"{discarded(fail, a)}; retrying the step "
                 f"[{t:.9g}, {t + big * tick:.9g}] s as {2 * parts} sub-steps")
             coupler.restore(saved, t)
             parts *= 2
@@ -241,8 +247,7 @@ def run_error_control(coupler: Coupler, recorder: Recorder, cfg, stats: dict) ->
                     stats["n_rejected"] += 1
                     rejected = (n, m, err)  # a discard (err = inf): 2m not retried soon
                     if fail is not None:
-                        coupler.warnings.append(f"{fail[0].name}: {status_name(2, fail[0].version)} at t = "
-                                                f"{t:.9g} s; step halved")
+                        coupler.warnings.append(f"{discarded(fail, t)}; step halved")
                     coupler.restore(saved, t)
                     m //= 2
             finally:
