@@ -30,7 +30,8 @@ import argparse
 from pathlib import Path
 
 from ..errors import IntegrationError, ParameterError
-from .common import add_backend_options, params_from_args, run_on_backend
+from ..params import SWAY_MODES
+from .common import add_backend_options, add_params, params_from_args, run_on_backend
 
 __all__ = ["add_commands"]
 
@@ -63,15 +64,11 @@ def add_commands(subparsers) -> None:
 
     p = subparsers.add_parser("system", help="write the standard building-sway system "
                               "(BuildingSway -> CableCar FMUs) as an SSP archive")
-    p.add_argument("--mode", choices=("harmonic", "narrowband"), default="harmonic",
+    p.add_argument("--mode", choices=SWAY_MODES, default="harmonic",
                    help="sway of the BuildingSway FMU (default harmonic)")
     p.add_argument("--seed", type=int, default=0, metavar="K",
                    help="noise seed of the BuildingSway FMU (default 0)")
-    p.add_argument("--config", metavar="FILE", help="TOML file of model parameters")
-    p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                   help="override a model parameter by field name or paper symbol "
-                        "(repeatable)")
-    p.add_argument("--modes", type=int, metavar="N", help="number of rope modes N")
+    add_params(p)
     p.add_argument("--step", type=float, default=0.01, metavar="S",
                    help="default communication step written to the file [s] (default 0.01)")
     p.add_argument("--t-end", type=float, default=60.0, metavar="S",

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import SEED_MAX
-from ..validation import integer, is_integer, range_error
+from ..validation import is_integer, positive_int, range_error
 from ..montecarlo.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 from .master import Master, MasterConfig
 from .system import load_system
@@ -87,14 +87,14 @@ class EnsembleConfig:
     def __post_init__(self):
         if not isinstance(self.master, MasterConfig):
             raise ParameterError(f"master = {self.master!r} is invalid; valid: a MasterConfig")
-        integer("n_samples", self.n_samples, lo=1)
-        integer("block_size", self.block_size, lo=1)
+        positive_int("n_samples", self.n_samples)
+        positive_int("block_size", self.block_size)
         if not is_integer(self.seed) or not 0 <= self.seed \
                 or self.seed + self.n_samples - 1 > SEED_MAX:
             raise range_error("seed", self.seed, "-",
                               f"an integer in [0, {SEED_MAX} - n_samples + 1]")
         if self.n_workers is not None:
-            integer("n_workers", self.n_workers, lo=1)
+            positive_int("n_workers", self.n_workers)
         if self.master.error_control is not None:
             raise ParameterError("master.error_control must be None for an ensemble: step "
                                  "doubling needs deterministic FMUs, and a noise FMU draws its "
