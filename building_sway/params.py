@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ParameterError
-from .validation import choice, integer, range_error, real
+from .validation import choice, integer, interval, range_error, real
 
 __all__ = [
     "BuildingParams",
@@ -65,11 +65,8 @@ def _p(default, unit: str, symbol: str, doc: str, *, lo=None, hi=None,
 def _range_text(meta: Mapping[str, Any]) -> str:
     if meta["choices"] is not None:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
-    lo, hi = meta["lo"], meta["hi"]
-    left = "(-inf" if lo is None else ("[" if meta["lo_closed"] else "(") + f"{lo:g}"
-    right = "inf)" if hi is None else f"{hi:g}" + ("]" if meta["hi_closed"] else ")")
     kind = "an integer in " if meta["integer"] else ""
-    return f"{kind}{left}, {right}"
+    return kind + interval(meta["lo"], meta["hi"], meta["lo_closed"], meta["hi_closed"])
 
 
 def _validate_fields(obj) -> None:

@@ -26,7 +26,7 @@ from .errors import ParameterError
 
 __all__ = ["range_error", "is_real", "is_integer", "real", "positive", "non_negative",
            "integer", "positive_int", "choice", "parse_real", "parse_int", "output_grid",
-           "resolve_times", "positive_array"]
+           "resolve_times", "positive_array", "increasing_times", "interval"]
 
 
 def range_error(name: str, value: Any, unit: str, valid: str, why: str = "") -> ParameterError:
@@ -48,7 +48,9 @@ def is_real(value) -> bool:
         value, (bool, np.bool_))
 
 
-def _interval(lo, hi, lo_closed: bool, hi_closed: bool) -> str:
+def interval(lo, hi, lo_closed: bool, hi_closed: bool) -> str:
+    """The interval's text, e.g. ``[1, inf)`` or ``(0, 0.5]`` (integers as written, reals
+    with ``%g``; None for an open end)."""
     def text(x):
         return str(x) if isinstance(x, (int, np.integer)) else f"{x:g}"
 
@@ -64,7 +66,7 @@ def real(name: str, value, unit: str = "-", *, lo: float | None = None,
 
     ``valid`` replaces the interval in the message; ``why`` explains a value out of range.
     """
-    text = valid or _interval(lo, hi, lo_closed, hi_closed)
+    text = valid or interval(lo, hi, lo_closed, hi_closed)
     if not is_real(value):
         raise range_error(name, value, unit, text, "not a number")
     x = float(value)
@@ -89,7 +91,7 @@ def non_negative(name: str, value, unit: str = "-") -> float:
 def integer(name: str, value, *, lo: int | None = None, hi: int | None = None,
             unit: str = "-") -> int:
     """An ``int`` in [lo, hi] (bounds included; None for no bound)."""
-    text = "an integer in " + _interval(lo, hi, lo is not None, hi is not None)
+    text = "an integer in " + interval(lo, hi, lo is not None, hi is not None)
     if not is_integer(value):
         raise range_error(name, value, unit, text, "not an integer")
     v = int(value)
@@ -127,7 +129,7 @@ def parse_real(name: str, text, unit: str = "-", **bounds) -> float:
     try:
         value = float(str(text).strip())
     except ValueError:
-        raise range_error(name, text, unit, bounds.get("valid") or _interval(
+        raise range_error(name, text, unit, bounds.get("valid") or interval(
             bounds.get("lo"), bounds.get("hi"), bounds.get("lo_closed", False),
             bounds.get("hi_closed", False)), "not a number") from None
     return real(name, value, unit, **bounds)
@@ -140,7 +142,7 @@ def parse_int(name: str, text, *, lo: int | None = None, hi: int | None = None) 
     try:
         value = int(str(text).strip())
     except ValueError:
-        raise range_error(name, text, "-", "an integer in " + _interval(
+        raise range_error(name, text, "-", "an integer in " + interval(
             lo, hi, lo is not None, hi is not None), "not an integer") from None
     return integer(name, value, lo=lo, hi=hi)
 
@@ -151,6 +153,19 @@ def positive_array(name: str, values, shape: tuple[int, ...], unit: str = "-") -
     if a is None or a.shape != shape or not np.all(np.isfinite(a)) or np.any(a <= 0):
         raise range_error(name, values, unit,
                           f"{math.prod(shape)} finite values > 0 (shape {shape})")
+    return a
+
+
+def increasing_times(name: str, values, *, min_size: int = 1,
+                     start: float | None = None) -> np.ndarray:
+    """A 1-d float array of at least ``min_size`` finite, strictly increasing times [s]
+    (whose first is ``start`` when that is given)."""
+    a = np.asarray(values, dtype=float) if not isinstance(values, str) else np.empty((0, 0))
+    if (a.ndim != 1 or a.size < min_size or not np.all(np.isfinite(a))
+            or np.any(np.diff(a) <= 0) or (start is not None and a[0] != start)):
+        at = "" if start is None else f" starting at {start:g}"
+        raise range_error(name, values, "s",
+                          f"at least {min_size} finite, strictly increasing times{at} (1-d)")
     return a
 
 
@@ -172,7 +187,4 @@ def resolve_times(times, t_end: float, dt_output: float) -> np.ndarray:
     ``dt_output``."""
     if times is None:
         return output_grid(t_end, dt_output)
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
-        raise range_error("times", times, "s", "an increasing 1-d array starting at 0")
-    return times
+    return increasing_times("times", times, min_size=2, start=0.0)

@@ -55,6 +55,7 @@ from building_sway import jit, model
 from building_sway.errors import ParameterError
 from building_sway.params import Parameters, field_info
 from building_sway.profile import TravelProfile, kinematics
+from building_sway.validation import positive
 
 from .build_config import N_MODES
 from .slave_base import SlaveBase, Var, parameter_vars
@@ -228,9 +229,7 @@ class CableCar(SlaveBase):
                 f"n_modes = {params.rope.n_modes!r} is invalid (structural parameter); valid "
                 f"range: {N_MODES} (this FMU was built for N = {N_MODES}; build another with "
                 f"building_sway.fmu.build_fmus(out_dir, n_modes={params.rope.n_modes}))")
-        h_max = values["max_substep"]
-        if not (math.isfinite(h_max) and h_max > 0.0):
-            raise ParameterError(f"max_substep = {h_max!r} s is invalid; valid range: (0, inf)")
+        h_max = positive("max_substep", values["max_substep"], "s")
         self._params = params
         self._profile = TravelProfile(params.profile)
         self._consts = model.physical_constants(params)

@@ -377,6 +377,10 @@ def test_bad_inputs_raise():
     assert el.equivalent_linearization(P, t_end=1.0, rtol=np.float64(1e-7)).success
     with pytest.raises(ParameterError, match="times"):
         el.equivalent_linearization(P, times=[0.5, 1.0])
+    with pytest.raises(ParameterError, match="finite, strictly increasing"):
+        el.equivalent_linearization(P, times=[0.0, np.nan, 1.0])  # NaN compares false
+    with pytest.raises(ParameterError, match="dim = True"):
+        gaussian.unit_rule(True)
     with pytest.raises(KeyError, match="'q7'"):
         el.equivalent_linearization(P, t_end=1.0).mean("q7")
     with pytest.raises(ParameterError, match="closed_form"):

@@ -36,7 +36,7 @@ from .closure_result import ClosureResult, first_covariance_failure, realizabili
 from .linearization import INTEGRATORS
 from ..errors import IntegrationError
 from .moment_system import ClosureTables, build_tables, closure_rates_into
-from ..validation import choice, integer, positive, positive_array, range_error
+from ..validation import choice, increasing_times, integer, positive, positive_array, range_error
 
 numba = jit.require_numba()
 
@@ -307,9 +307,7 @@ def integrate_closure(tables: ClosureTables, coef, times, *, mean0=None, cov0=No
     choice("integrator", integrator, INTEGRATORS)
     rtol, atol = positive("rtol", rtol), positive("atol", atol)
     max_steps = integer("max_steps", max_steps, lo=1)
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
-        raise range_error("times", times, "s", "a non-empty increasing 1-d array")
+    times = increasing_times("times", times)
     scales = np.ones(n) if scales is None else positive_array("scales", scales, (n,),
                                                               "units of the states")
     labels = tuple(labels) if labels is not None else tuple(f"y{i}" for i in range(n))

@@ -36,6 +36,7 @@ from typing import Callable
 import numpy as np
 
 from ..jit import jitable
+from ..validation import integer
 
 __all__ = [
     "RULES",
@@ -73,9 +74,7 @@ def unit_rule(dim: int, rule: str = "degree3") -> tuple[np.ndarray, np.ndarray]:
     weights : ndarray, shape (k,)
         Summing to 1.
     """
-    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-        raise ValueError(f"dim = {dim!r} is invalid; valid range: an integer in [1, inf)")
-    n = int(dim)
+    n = integer("dim", dim, lo=1)
     if rule == "degree3":
         r = math.sqrt(n)
         eye = np.eye(n)

@@ -62,7 +62,8 @@ from ..errors import ParameterError
 from ..params import Parameters
 from ..profile import TravelProfile, kinematics, piece_kinematics, piece_rows
 from ..results import StatisticsResult
-from ..validation import choice, integer, positive, range_error, resolve_times
+from ..validation import (choice, increasing_times, integer, positive, range_error,
+                          resolve_times)
 
 __all__ = [
     "ROUTES",
@@ -333,9 +334,7 @@ def integrate_moments(expected_drift: Callable, diffusion, mean0, cov0, times, *
     mean0 = np.asarray(mean0, dtype=float)
     n = mean0.shape[0]
     cov0 = np.asarray(cov0, dtype=float).reshape(n, n)
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
-        raise range_error("times", times, "s", "a non-empty increasing 1-d array")
+    times = increasing_times("times", times)
     labels = tuple(labels) if labels is not None else tuple(f"y{i}" for i in range(n))
     dd = np.outer(d, d)
     iu = np.triu_indices(n)
