@@ -170,11 +170,11 @@ def _curves(cmp: MCComparison):
     curves = [(f"Monte Carlo, {mc.n_samples} samples (+-2 SE)", mc.times, mc.labels, mc.means,
                mc.variances, mc.se_variances),
               ("Gaussian equivalent linearization", el.times, el.labels, el.means,
-               el.covariances.diagonal(axis1=1, axis2=2), None)]
+               el.variances, None)]
     if cmp.closure is not None:
         c = cmp.closure
         curves.append(("4th-order cumulant-neglect closure", c.times, c.labels, c.means,
-                       c.covariances.diagonal(axis1=1, axis2=2), None))
+                       c.variances, None))
     return curves
 
 

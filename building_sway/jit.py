@@ -6,8 +6,8 @@ would pay about 0.7 s for it), so the kernels are marked with :func:`jitable`, w
 records them; :func:`require_numba` imports numba and registers every recorded kernel with
 ``numba.extending.register_jitable`` before the caller compiles anything that calls them.
 Every module that compiles code gets numba from :func:`require_numba`, never by ``import numba``.
-Without numba installed, :func:`require_numba` raises ``ImportError`` and :func:`numba_available`
-is false; the kernels still run uncompiled.
+Without numba installed, :func:`require_numba` raises ``ImportError``; the kernels still run
+uncompiled.
 
 Numba keys a disk cache on the source of the file defining the cached function only, but
 the project's kernels also compile code from other files (``model.py`` through
@@ -28,7 +28,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Callable, Iterable, TypeVar
 
-__all__ = ["jitable", "require_numba", "numba_available", "source_stamp", "stamp_caches"]
+__all__ = ["jitable", "require_numba", "source_stamp", "stamp_caches"]
 
 F = TypeVar("F", bound=Callable)
 
@@ -47,7 +47,7 @@ def jitable(fn: F) -> F:
     """
     with _LOCK:
         _PENDING.append(fn)
-        loaded = bool(_REGISTERED) or _numba_module is not None
+        loaded = _numba_module is not None
     if loaded:
         require_numba()
     return fn
@@ -73,15 +73,6 @@ def require_numba() -> ModuleType:
                 register_jitable(fn)
                 _REGISTERED.add(id(fn))
         return _numba_module
-
-
-def numba_available() -> bool:
-    """Whether numba can be imported (imports it)."""
-    try:
-        require_numba()
-    except ImportError:
-        return False
-    return True
 
 
 def source_stamp(modules: Iterable[ModuleType]) -> bytes:

@@ -28,14 +28,11 @@ from __future__ import annotations
 import numpy as np
 
 from building_sway import model, sway
-from building_sway.params import SEED_MAX, SWAY_MODES, SwayParams, check_sway_source, field_info
+from building_sway.params import SEED_MAX, SwayParams, check_sway_source, field_info
 
 from .slave_base import SlaveBase, Var, parameter_vars
 
-__all__ = ["BuildingSway", "MODES", "PARAMETER_NAMES"]
-
-#: Values of the ``mode`` parameter.
-MODES = SWAY_MODES
+__all__ = ["BuildingSway", "PARAMETER_NAMES"]
 
 #: The dataclass fields that are FMU parameters (every field of SwayParams).
 PARAMETER_NAMES = tuple(name for name, meta in field_info().items() if meta["group"] == "sway")

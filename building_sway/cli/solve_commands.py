@@ -68,12 +68,11 @@ def _cmd_linearize(args) -> int:
                             route=args.route)
     if not res.success:
         raise CommandError(res.message)
-    var = res.covariances.diagonal(axis1=1, axis2=2)
-    write_csv(args.output, statistics_columns(res.times, res.labels, res.means, var))
+    write_csv(args.output, statistics_columns(res.times, res.labels, res.means, res.variances))
     if args.plot:
         from analysis.plots import plot_moments
 
-        plot_moments([(args.method, res.times, res.labels, res.means, var, None)], args.plot)
+        plot_moments([(args.method, res.times, res.labels, res.means, res.variances, None)], args.plot)
     print(f"wrote {args.output}: {len(res.times)} rows; peak Var[q1] = "
           f"{res.variance('q1').max():.4g} m^2")
     return 0

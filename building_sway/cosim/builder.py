@@ -3,7 +3,7 @@
 :class:`SystemBuilder` reads each FMU's model description, declares its inputs and outputs
 as SSP connectors (with their types and units, as SSP tools such as libcosim expect), takes
 parameter values in the variables' own types and writes an ``.ssp`` archive with the FMUs
-inside (or an ``.ssd`` next to them), ready for :func:`~building_sway.cosim.system.load_system`::
+inside, ready for :func:`~building_sway.cosim.system.load_system`::
 
     from building_sway.cosim import SystemBuilder, MasterConfig, load_system, run_cosim
 

@@ -20,18 +20,16 @@ import tempfile
 from pathlib import Path
 from typing import Mapping
 
-from ..params import SWAY_MODES, Parameters, check_sway_source
+from ..params import Parameters, check_sway_source
 from .builder import connectors_of, parameter_values
 from .ssp import ComponentSpec, ConnectionSpec, SystemDescription, write_ssp
 from .variables import read_variables
 
-__all__ = ["SWAY_SIGNALS", "MODES", "standard_labels", "standard_description",
+__all__ = ["SWAY_SIGNALS", "standard_labels", "standard_description",
            "write_standard_system"]
 
 #: The connected outputs of BuildingSway (= inputs of CableCar).
 SWAY_SIGNALS = ("v0", "v0_dot", "v0_ddot", "v0_dddot")
-#: Values of the BuildingSway ``mode`` parameter.
-MODES = SWAY_MODES
 
 
 def standard_labels(n_modes: int = 1) -> dict[str, str]:

@@ -161,7 +161,7 @@ def _default_scales(params: Parameters, times: np.ndarray, profile) -> np.ndarra
     quasi-static response; their scale is taken as that of u_M, u_M' (a tolerance scale only).
     """
     r = el.equivalent_linearization(params, times=times, profile=profile)
-    rms = np.sqrt(np.max(np.diagonal(r.covariances, axis1=1, axis2=2) + r.means ** 2, axis=0))
+    rms = np.sqrt(np.max(r.variances + r.means ** 2, axis=0))
     rms = np.where(np.isfinite(rms), rms, 1.0)
     return np.maximum(rms, 1e-6 * max(float(np.max(rms)), 1e-300))
 

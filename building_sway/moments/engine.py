@@ -33,7 +33,7 @@ import numpy as np
 from .. import jit
 from . import moment_system, ode, polydrift
 from .closure_result import ClosureResult, first_covariance_failure, realizability
-from .linearization import INTEGRATORS
+from .ode import INTEGRATORS
 from ..errors import IntegrationError
 from .moment_system import ClosureTables, build_tables, closure_rates_into
 from ..validation import choice, increasing_times, integer, positive, positive_array, range_error

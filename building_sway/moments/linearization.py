@@ -85,7 +85,7 @@ __all__ = [
 ]
 
 ROUTES = ("auto", "closed_form", "cubature")
-INTEGRATORS = ("compiled", "scipy")
+INTEGRATORS = ode.INTEGRATORS
 
 #: Default tolerances of the moment integration (mixed error norm of :mod:`building_sway.moments.ode`
 #: on [mean, upper triangle of P]). On the paper's case, tightening both 100x changes every
@@ -164,11 +164,6 @@ class MomentResult(StatisticsResult):
         """Var[Y](t), shape (n_t, n): the diagonals of :attr:`covariances`."""
         return np.diagonal(self.covariances, axis1=1, axis2=2)
 
-    def variance(self, label: str) -> np.ndarray:
-        """Var[label](t), shape (n_t,)."""
-        i = self.index(label)
-        return self.covariances[:, i, i]
-
     def covariance(self, label_a: str, label_b: str) -> np.ndarray:
         """Cov[label_a, label_b](t), shape (n_t,)."""
         return self.covariances[:, self.index(label_a), self.index(label_b)]
@@ -184,8 +179,7 @@ class MomentResult(StatisticsResult):
         floor))), floor = atol / rtol: the dimensionless quantity the PSD check bounds
         (>= -PSD_SAFETY * n * rtol for success)."""
         floor = self.atol / self.rtol
-        var = np.diagonal(self.covariances, axis1=1, axis2=2)
-        s = 1.0 / np.sqrt(np.maximum(var, floor))
+        s = 1.0 / np.sqrt(np.maximum(self.variances, floor))
         return float(np.min(np.linalg.eigvalsh(self.covariances * s[:, :, None]
                                                * s[:, None, :])))
 
@@ -532,8 +526,7 @@ def relative_change(a: MomentResult, b: MomentResult) -> float:
     """
     if a.means.shape != b.means.shape:
         raise ValueError(f"results on different grids: {a.means.shape} vs {b.means.shape}")
-    var_a = np.diagonal(a.covariances, axis1=1, axis2=2)
-    var_b = np.diagonal(b.covariances, axis1=1, axis2=2)
+    var_a, var_b = a.variances, b.variances
     peak_m = np.max(np.abs(b.means), axis=0)
     peak_v = np.max(np.abs(var_b), axis=0)
     diff_m = np.max(np.abs(a.means - b.means), axis=0)

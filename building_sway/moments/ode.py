@@ -53,7 +53,11 @@ from .. import jit
 
 numba = jit.require_numba()
 
-__all__ = ["dopri5", "dopri5_pieces", "solve_ivp_pieces", "STATUS_MESSAGES"]
+__all__ = ["dopri5", "dopri5_pieces", "solve_ivp_pieces", "STATUS_MESSAGES", "INTEGRATORS"]
+
+#: The moment engines' integrators: ``"compiled"`` (:func:`dopri5_pieces` inside a cached
+#: numba caller) and ``"scipy"`` (:func:`solve_ivp_pieces`).
+INTEGRATORS = ("compiled", "scipy")
 
 STATUS_MESSAGES = {
     0: "integration successful",
