@@ -101,7 +101,8 @@ def _rhs(t, x, consts, n, L, V, a, amp, omega, phase, coef, u, out):
 
 
 def _kernel():
-    """The compiled right-hand side, its disk cache keyed on model.py too (see building_sway.jit)."""
+    """The compiled right-hand side, its disk cache keyed on model.py too (see
+    building_sway.jit)."""
     jit.stamp_caches((_rhs,), (model, sys.modules[__name__]))
     return _rhs
 

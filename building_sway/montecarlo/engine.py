@@ -206,7 +206,8 @@ def _kernel_any(rng, n_paths, coef, phi, lq, n_sub, out_map, x0, z0, h, out_ever
 
 
 def _stamp_caches() -> None:
-    """Key the kernels' disk caches on model.py too (it is compiled into them; see building_sway.jit)."""
+    """Key the kernels' disk caches on model.py too (it is compiled into them; see
+    building_sway.jit)."""
     jit.stamp_caches((_kernel_n1, _kernel_any), (model, sys.modules[__name__]))
 
 
