@@ -54,6 +54,22 @@ def test_linear_transformation_and_unit_conversion_on_a_connection(tmp_path):
     assert y[0] == 2001.0
 
 
+def test_builder_connect_takes_factor_and_offset_as_connection_spec_does(tmp_path):
+    """connect() and ConnectionSpec read factor/offset one way: factor 1 and offset 0 is no
+    transformation (none written), and a transformation with a factor is refused."""
+    from building_sway.cosim.ssp import LinearTransformation
+
+    b = SystemBuilder("plain")
+    b.add("src", fmu(2, "Dahlquist"))
+    b.add("ft", fmu(2, "Feedthrough"))
+    b.connect("src.x", "ft.Float64_continuous_input", factor=1.0, offset=0.0)
+    with zipfile.ZipFile(b.write(tmp_path / "p.ssp")) as z:
+        assert b"LinearTransformation" not in z.read("SystemStructure.ssd")
+    with pytest.raises(TypeError, match="not both"):
+        b.connect("src.x", "ft.Float64_continuous_input", factor=2.0,
+                  transformation=LinearTransformation(3.0, 0.0))
+
+
 def test_direct_feedthrough_loops_are_reported_for_jacobi_too(tmp_path):
     b = SystemBuilder("loop")
     b.add("a", fmu(3, "Feedthrough"))

@@ -24,7 +24,7 @@ from typing import Any, Mapping
 from ..errors import SystemFileError
 from ..validation import range_error
 from .ssp import (ComponentSpec, ConnectionSpec, ConnectorSpec, EnumerationType,
-                  LinearTransformation, ParameterValue, SystemDescription, write_ssp)
+                  ParameterValue, SystemDescription, write_ssp)
 from .ssp_model import SSP_TYPES
 from .ssp_parse import INT32
 from .variables import STRUCTURAL_NOTE, check_value, read_model_description, read_variables
@@ -141,12 +141,11 @@ class SystemBuilder:
     def connect(self, source: str, dest: str, *, factor: float | None = None,
                 offset: float | None = None, transformation=None) -> "SystemBuilder":
         """Connect output ``"comp.var"`` to input ``"comp.var"``, optionally through a linear
-        transformation (``factor``, ``offset``) or another SSP ``transformation``."""
+        transformation (``factor``, ``offset``; factor 1 and offset 0 is none) or another SSP
+        ``transformation`` (not both: ``TypeError``)."""
         (a, x), (b, y) = self._split(source), self._split(dest)
-        if factor is not None or offset is not None:
-            transformation = LinearTransformation(1.0 if factor is None else float(factor),
-                                                  0.0 if offset is None else float(offset))
-        self._connections.append(ConnectionSpec(a, x, b, y, transformation))
+        self._connections.append(ConnectionSpec(a, x, b, y, transformation, factor=factor,
+                                                offset=offset))
         return self
 
     def _split(self, qualified: str) -> tuple[str, str]:
