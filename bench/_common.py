@@ -32,11 +32,12 @@ print(t1 - t0, t2 - t1, int(r.success))
 
 def fresh_process_first_call(snippet: str) -> tuple[float, float]:
     """Run ``snippet`` in a new Python process (one BLAS thread, the checkout on the path);
-    it prints ``import_seconds first_call_seconds ...``: return those two numbers."""
+    its last line of output is ``import_seconds first_call_seconds ...``: return those two
+    numbers (anything printed before it, e.g. a warning, is ignored)."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     out = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True,
-                         env=env, check=True).stdout.split()
+                         env=env, check=True).stdout.splitlines()[-1].split()
     return float(out[0]), float(out[1])
 
 

@@ -100,7 +100,7 @@ class SystemBuilder:
         self._types = connector_types
         self._components: list[ComponentSpec] = []
         self._files: dict[str, Path] = {}  # archive member -> FMU file
-        self._variables: dict[Path, dict] = {}  # FMU file (resolved) -> its variables
+        self._variables: dict[tuple, dict] = {}  # (resolved path, mtime, size) -> variables
         self._connections: list[ConnectionSpec] = []
         self._enumerations: dict[str, EnumerationType] = {}
 
@@ -113,11 +113,12 @@ class SystemBuilder:
         fmu = Path(fmu)
         if not fmu.is_file():
             raise SystemFileError(f"component {name!r}: FMU file {str(fmu)!r} does not exist")
-        key = fmu.resolve()
+        stat = fmu.stat()
+        key = (fmu.resolve(), stat.st_mtime_ns, stat.st_size)  # a rewritten FMU is read again
         if key not in self._variables:
             self._variables[key] = read_variables(read_model_description(fmu, str(fmu)))
         variables = self._variables[key]
-        member = next((m for m, p in self._files.items() if p.resolve() == key), None)
+        member = next((m for m, p in self._files.items() if p.resolve() == key[0]), None)
         if member is None:
             member = f"resources/{fmu.name}"
             k = 1
