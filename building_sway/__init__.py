@@ -15,6 +15,7 @@ __all__ = [
     "errors",
     "validation",
     "jit",
+    "archives",
     "params",
     "profile",
     "results",

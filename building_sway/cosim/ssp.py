@@ -75,6 +75,7 @@ import os
 import zipfile
 from pathlib import Path
 
+from ..archives import extract_member, open_archive, read_member
 from ..errors import SystemFileError
 from .ssp_model import (
     FMU_TYPE, KINDS, NS, SSD_NAME, TYPES, BaseUnit, BooleanMappingTransformation,
@@ -131,7 +132,7 @@ class SourceReader:
         if path.is_dir():
             self.base = path
         elif zipfile.is_zipfile(path):
-            self.archive = zipfile.ZipFile(path)
+            self.archive = open_archive(path, self.label)
             self.base = None
             if SSD_NAME not in self.archive.namelist():
                 raise SystemFileError(f"{self.label} is an archive without {SSD_NAME}")
@@ -165,17 +166,14 @@ class SourceReader:
                 f"{self.local_path(rel)}"
             raise SystemFileError(f"{what}: file {rel!r} is missing ({where})")
         if self.archive is not None:
-            return self.archive.read(self._member(rel))
+            return read_member(self.archive, rel, self.label)
         return self.local_path(rel).read_bytes()
 
     def extract(self, rel: str, dest: Path) -> Path:
         """A local file for ``rel``: the file itself, or a copy extracted into ``dest``."""
         if self.archive is None:
             return self.local_path(rel)
-        out = dest / self._member(rel)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(self.archive.read(self._member(rel)))
-        return out
+        return extract_member(self.archive, rel, dest, self.label)
 
     def close(self) -> None:
         """Close the archive (if any)."""

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
+from ..archives import extract_all, open_archive, read_member
 from ..errors import ParameterError, SystemFileError
 from .graph import feedthrough_loops, gauss_seidel_order
 from .ssp import ConnectionSpec, SystemDescription, read_ssd
@@ -277,21 +278,17 @@ class System:
 # --- loading the FMUs ----------------------------------------------------------------------
 def _fmi_version(local: Path) -> str | None:
     """fmiVersion of an FMU's model description (None if it cannot be read here)."""
-    import zipfile
-
     from lxml import etree
 
     try:
-        with zipfile.ZipFile(local) as z:
-            root = etree.fromstring(z.read("modelDescription.xml"))
+        with open_archive(local, str(local)) as z:
+            root = etree.fromstring(read_member(z, "modelDescription.xml", str(local)))
     except Exception:  # noqa: BLE001 - fmpy reports unreadable FMUs in detail
         return None
     return root.get("fmiVersion")
 
 
 def _load_fmu(name: str, source: str, local: Path, unzip_root: Path, cache: dict):
-    from fmpy import extract
-
     key = str(local.resolve())
     if key in cache:
         return cache[key]
@@ -301,7 +298,7 @@ def _load_fmu(name: str, source: str, local: Path, unzip_root: Path, cache: dict
         raise SystemFileError(f"{label}: {source!r} is an FMI {version} FMU; this master "
                               "runs FMI 2.0 and 3.0 FMUs")
     md = read_model_description(local, f"{label}: {source!r}")
-    unzipdir = extract(str(local), unzipdir=str(unzip_root / f"fmu{len(cache)}"))
+    unzipdir = str(extract_all(local, unzip_root / f"fmu{len(cache)}", f"{label}: {source!r}"))
     cache[key] = (md, unzipdir)
     return cache[key]
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..archives import check_archive_file
 from ..errors import ParameterError, SystemFileError
 
 __all__ = ["Variable", "TYPES", "TypeInfo", "type_info", "read_model_description",
@@ -197,6 +198,7 @@ def read_model_description(path, what: str):
     when it is not a readable FMU."""
     from fmpy import read_model_description as read
 
+    check_archive_file(path, f"{what} is not a readable FMU")
     try:
         return read(str(path))
     except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
