@@ -216,7 +216,8 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
                 bad = sol.t_events[0][0]
                 why = f"a state component exceeded state_limit = {state_limit:g}"
             else:
-                bad = sol.t[-1] if sol.t.size else a_t
+                reached = np.asarray(sol.t)  # a list when scipy fails before t_eval
+                bad = reached[-1] if reached.size else a_t
                 why = sol.message if sol.status != 0 else "the state became non-finite"
             message = f"diverged in [{a_t:g}, {b_t:g}] s near t = {bad:.6g} s: {why}"
             break

@@ -138,6 +138,11 @@ def test_divergence_is_reported_not_hidden():
     assert np.all(np.isnan(res.states[res.times > float(res.message.split("near t = ")[1].split(" s")[0])]))
     res = solve_deterministic(P, t_end=5.0, max_evaluations=500)
     assert not res.success and "500 right-hand-side evaluations" in res.message
+    # an extreme car mass: scipy gives up before the first output time (sol.t is then a
+    # list, which raised AttributeError); reported as a divergence with scipy's reason
+    res = solve_deterministic(P.replace(car_mass=1e308), t_end=1.0)
+    assert not res.success and "diverged in [0, 1] s near t = 0 s" in res.message
+    assert "step size" in res.message
 
 
 @pytest.mark.parametrize("kw,text", [
