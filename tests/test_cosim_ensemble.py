@@ -92,6 +92,7 @@ def test_failed_runs_are_counted_and_reported(small_fmus, tmp_path):
 
 @pytest.mark.parametrize("kwargs, match", [
     (dict(n_samples=0), "n_samples = 0 is invalid"),
+    (dict(n_samples=1), r"n_samples = 1 is invalid; valid range: an integer in \[2, inf\)"),
     (dict(n_samples=2, seed=2 ** 31 - 1), "seed = 2147483647 is invalid"),
     (dict(n_samples=2, master=MasterConfig(step=0.1, t_end=1.0, error_control=1e-3)),
      "error_control must be None for an ensemble"),

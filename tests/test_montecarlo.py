@@ -41,6 +41,7 @@ def _within_k_se(estimate, exact, se, what):
     (dict(dt=-0.01), "dt"),
     (dict(dt=float("nan")), "dt"),
     (dict(dt=float("inf")), "dt"),
+    (dict(n_samples=1), "n_samples"),  # no variance from one sample (was NaN, exit 0)
     (dict(seed=-1), "seed"),
     (dict(seed=1.5), "seed"),
     (dict(seed="7"), "seed"),

@@ -23,7 +23,7 @@ __all__ = ["add_commands"]
 
 def _mc_inputs(args):
     """``(n_samples, seed, settings)`` of the parsed Monte Carlo options."""
-    return (parse_int("samples", args.samples, lo=1), parse_int("seed", args.seed, lo=0),
+    return (parse_int("samples", args.samples, lo=2), parse_int("seed", args.seed, lo=0),
             _settings(args))
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import SEED_MAX
-from ..validation import is_integer, positive_int, range_error
+from ..validation import integer, is_integer, positive_int, range_error
 from ..montecarlo.stats import EnsembleStatistics, PairwiseReduction, RunningMoments
 from .master import Master, MasterConfig
 from .system import load_system
@@ -87,7 +87,7 @@ class EnsembleConfig:
     def __post_init__(self):
         if not isinstance(self.master, MasterConfig):
             raise ParameterError(f"master = {self.master!r} is invalid; valid: a MasterConfig")
-        positive_int("n_samples", self.n_samples)
+        integer("n_samples", self.n_samples, lo=2)  # one sample has no variance
         positive_int("block_size", self.block_size)
         if not is_integer(self.seed) or not 0 <= self.seed \
                 or self.seed + self.n_samples - 1 > SEED_MAX:

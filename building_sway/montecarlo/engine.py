@@ -400,7 +400,8 @@ class ChunkResult:
 
 
 def _validate_run(n_samples, seed) -> tuple[int, int]:
-    return integer("n_samples", n_samples, lo=1), integer("seed", seed, lo=0)
+    """At least 2 samples: one sample has no variance (it came back as NaN with exit 0)."""
+    return integer("n_samples", n_samples, lo=2), integer("seed", seed, lo=0)
 
 
 def _block_rng(seed: int, block: int) -> np.random.Generator:
