@@ -44,7 +44,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
-from ..archives import extract_all, open_archive, read_member
+from ..archives import extract_all
 from ..errors import ParameterError, SystemFileError
 from .graph import feedthrough_loops, gauss_seidel_order
 from .ssp import ConnectionSpec, SystemDescription, read_ssd
@@ -276,30 +276,31 @@ class System:
 
 
 # --- loading the FMUs ----------------------------------------------------------------------
-def _fmi_version(local: Path) -> str | None:
-    """fmiVersion of an FMU's model description (None if it cannot be read here)."""
+def _fmi_version(unzipdir: Path) -> str | None:
+    """fmiVersion of an extracted FMU's model description (None if it cannot be read here)."""
     from lxml import etree
 
     try:
-        with open_archive(local, str(local)) as z:
-            root = etree.fromstring(read_member(z, "modelDescription.xml", str(local)))
+        root = etree.parse(str(unzipdir / "modelDescription.xml")).getroot()
     except Exception:  # noqa: BLE001 - fmpy reports unreadable FMUs in detail
         return None
     return root.get("fmiVersion")
 
 
 def _load_fmu(name: str, source: str, local: Path, unzip_root: Path, cache: dict):
+    """The FMU at ``local`` extracted (checked once, by :func:`~building_sway.archives.
+    extract_all`), then its model description read from the extracted folder."""
     key = str(local.resolve())
     if key in cache:
         return cache[key]
-    label = f"component {name!r}"
-    version = _fmi_version(local)
+    what = f"component {name!r}: {source!r}"
+    unzipdir = extract_all(local, unzip_root / f"fmu{len(cache)}",
+                           f"{what} is not a readable FMU")
+    version = _fmi_version(unzipdir)
     if version is not None and version.split(".")[0] not in ("2", "3"):
-        raise SystemFileError(f"{label}: {source!r} is an FMI {version} FMU; this master "
-                              "runs FMI 2.0 and 3.0 FMUs")
-    md = read_model_description(local, f"{label}: {source!r}")
-    unzipdir = str(extract_all(local, unzip_root / f"fmu{len(cache)}", f"{label}: {source!r}"))
-    cache[key] = (md, unzipdir)
+        raise SystemFileError(f"{what} is an FMI {version} FMU; this master runs FMI 2.0 and "
+                              "3.0 FMUs")
+    cache[key] = (read_model_description(unzipdir, what), str(unzipdir))
     return cache[key]
 
 

@@ -16,6 +16,7 @@ column per element, ``name[i]`` or ``name[i,j]``.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -194,11 +195,13 @@ def _start(v, info: TypeInfo, shape) -> Any:
 
 
 def read_model_description(path, what: str):
-    """fmpy's model description of the FMU file ``path``; SystemFileError naming ``what``
-    when it is not a readable FMU."""
+    """fmpy's model description of the FMU at ``path``: a file (its archive checked by
+    :func:`~building_sway.archives.check_archive_file` first) or the folder it was
+    extracted to; SystemFileError naming ``what`` when it is not a readable FMU."""
     from fmpy import read_model_description as read
 
-    check_archive_file(path, f"{what} is not a readable FMU")
+    if not os.path.isdir(path):
+        check_archive_file(path, f"{what} is not a readable FMU")
     try:
         return read(str(path))
     except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exceptions
