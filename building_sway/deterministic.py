@@ -22,7 +22,7 @@ from .errors import ParameterError, TooManyEvaluations
 from .params import Parameters
 from .profile import TravelProfile
 from .results import TrajectoryResult
-from .validation import output_grid, real
+from .validation import increasing_times, output_grid, real
 
 numba = jit.require_numba()
 
@@ -152,11 +152,7 @@ def solve_deterministic(params: Parameters, *, t_end: float = 60.0, dt_output: f
     if times is None:
         times = output_grid(t_end, dt_output)
     else:
-        times = np.asarray(times, dtype=float)
-        if times.ndim != 1 or times.size == 0 or np.any(np.diff(times) <= 0) \
-                or times[0] < 0 or not np.all(np.isfinite(times)):
-            raise ParameterError("times must be a non-empty, strictly increasing array of "
-                                 "finite times >= 0 s")
+        times = increasing_times("times", times, lo=0.0)
         t_end = float(times[-1])
     n = params.rope.n_modes
     size = model.mechanical_size(n)

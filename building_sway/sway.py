@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg
 
 from .params import SwayParams
-from .validation import integer, positive, range_error
+from .validation import increasing_times, integer, positive, range_error
 
 __all__ = [
     "filter_alpha",
@@ -320,17 +320,8 @@ def sample_paths(sway: SwayParams, times, n_paths: int, rng: np.random.Generator
         z(t_k) = Phi(h_k) z(t_{k-1}) + Lq(h_k) xi_k with the exact transition of each step;
         one transition is computed per distinct step value h_k = t_k - t_{k-1}.
     """
-    ts = np.asarray(times, dtype=float)
-    if ts.ndim != 1 or ts.size < 1:
-        raise range_error("times", times, "s", "a non-empty 1-d array of increasing times")
-    if not np.all(np.isfinite(ts)):
-        raise range_error("times", times, "s", "finite, strictly increasing times",
-                          "not finite")
+    ts = increasing_times("times", times)
     steps = np.diff(ts)
-    if np.any(steps <= 0.0):
-        k = int(np.argmax(steps <= 0.0))
-        raise range_error("times", times, "s", "finite, strictly increasing times",
-                          f"times[{k + 1}] = {float(ts[k + 1])!r} <= times[{k}] = {float(ts[k])!r}")
     integer("n_paths", n_paths, lo=1)
     if not isinstance(rng, np.random.Generator):
         raise range_error("rng", rng, "-", "a numpy.random.Generator")

@@ -156,16 +156,26 @@ def positive_array(name: str, values, shape: tuple[int, ...], unit: str = "-") -
     return a
 
 
-def increasing_times(name: str, values, *, min_size: int = 1,
-                     start: float | None = None) -> np.ndarray:
+def increasing_times(name: str, values, *, min_size: int = 1, start: float | None = None,
+                     lo: float | None = None) -> np.ndarray:
     """A 1-d float array of at least ``min_size`` finite, strictly increasing times [s]
-    (whose first is ``start`` when that is given)."""
+    (whose first is ``start``, or ``>= lo``, when that is given); the range error says
+    which entry breaks the rule."""
+    at = (f" starting at {start:g}" if start is not None
+          else f" >= {lo:g}" if lo is not None else "")
+    valid = f"at least {min_size} finite, strictly increasing times{at} (1-d)"
     a = np.asarray(values, dtype=float) if not isinstance(values, str) else np.empty((0, 0))
-    if (a.ndim != 1 or a.size < min_size or not np.all(np.isfinite(a))
-            or np.any(np.diff(a) <= 0) or (start is not None and a[0] != start)):
-        at = "" if start is None else f" starting at {start:g}"
-        raise range_error(name, values, "s",
-                          f"at least {min_size} finite, strictly increasing times{at} (1-d)")
+    if a.ndim != 1 or a.size < min_size:
+        raise range_error(name, values, "s", valid)
+    if not np.all(np.isfinite(a)):
+        raise range_error(name, values, "s", valid, "not finite")
+    steps = np.diff(a)
+    if np.any(steps <= 0.0):
+        k = int(np.argmax(steps <= 0.0))
+        raise range_error(name, values, "s", valid, f"{name}[{k + 1}] = {float(a[k + 1])!r} "
+                          f"<= {name}[{k}] = {float(a[k])!r}")
+    if (start is not None and a[0] != start) or (lo is not None and a[0] < lo):
+        raise range_error(name, values, "s", valid, f"{name}[0] = {float(a[0])!r}")
     return a
 
 

@@ -150,6 +150,8 @@ def test_divergence_is_reported_not_hidden():
     (dict(dt_output=-0.1), "dt_output"), (dict(dt_output=100.0), "dt_output"),
     (dict(rtol=0.0), "rtol"), (dict(atol=math.inf), "atol"),
     (dict(x0=[0.0, 0.0]), "x0"), (dict(times=[0.0, 2.0, 1.0]), "times"),
+    (dict(times=[-1.0, 1.0]), r"times = .* is invalid \(times\[0\] = -1.0\); valid range: .* >= 0"),
+    (dict(times=[0.0, math.nan, 1.0]), "times"),
 ])
 def test_bad_input(kw, text):
     with pytest.raises(ParameterError, match=text):
